@@ -1,0 +1,29 @@
+"""pfdea: kinematically-driven discrete element analysis (DEA) of the patellofemoral joint.
+
+Submodules are imported on first use, so ``import pfdea`` is quick and ``pfdea.contact.solve``
+works without importing each module by hand::
+
+    import pfdea
+    mesh = pfdea.mesh.load("patella_cartilage.stl")
+"""
+from __future__ import annotations
+
+import importlib
+
+__version__ = "0.1.0"
+
+_SUBMODULES = (
+    "bench", "cli", "contact", "datasets", "errors", "facets", "frames", "mesh", "model", "paths",
+    "phantom", "phantom_cohort", "plots", "provenance", "registration", "report", "sensor", "stats",
+    "study", "thickness",
+)
+
+__all__ = ["__version__", *_SUBMODULES]
+
+
+def __getattr__(name):
+    if name in _SUBMODULES:
+        module = importlib.import_module(f".{name}", __name__)
+        globals()[name] = module
+        return module
+    raise AttributeError(f"module 'pfdea' has no attribute {name!r}")

@@ -1,0 +1,102 @@
+"""Provenance of pipeline outputs: every table written to data/processed gets a JSON beside it.
+
+The JSON names the pfdea version, the parameters, and the SHA-256 of each input file, so a
+collaborator can tell exactly what produced a number.
+"""
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+from pathlib import Path
+from typing import Iterable, Mapping
+
+import pandas as pd
+
+from . import __version__
+from .errors import InputError
+from .paths import PROCESSED, ROOT
+
+
+def file_sha256(path: str | Path) -> str:
+    """SHA-256 hex digest of a file's bytes.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> p = os.path.join(tempfile.mkdtemp(), "x.txt")
+    >>> _ = open(p, "w").write("abc")
+    >>> file_sha256(p)[:12]
+    'ba7816bf8f01'
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file (cannot hash it for provenance)")
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for chunk in iter(lambda: fh.read(1 << 20), b""):
+            h.update(chunk)
+    return h.hexdigest()
+
+
+def _relative(path: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(ROOT))
+    except ValueError:
+        return str(path)
+
+
+def save_table(
+    df: pd.DataFrame,
+    name: str,
+    parameters: Mapping | None = None,
+    inputs: Iterable[str | Path] = (),
+    out_dir: str | Path | None = None,
+) -> Path:
+    """Write ``df`` to ``<out_dir>/<name>.csv`` and its provenance to ``<name>.json``.
+
+    Parameters
+    ----------
+    df : DataFrame
+        The table (tidy rows).
+    name : str
+        File stem, e.g. ``"03_validation_facets"``.
+    parameters : mapping, optional
+        Parameters that produced the table (JSON-serialisable).
+    inputs : iterable of paths
+        Input files; each is hashed. Folders are hashed file by file.
+    out_dir : path, optional
+        Defaults to ``data/processed``.
+
+    Returns
+    -------
+    Path of the CSV file.
+
+    Examples
+    --------
+    >>> import tempfile, pandas as pd
+    >>> out = save_table(pd.DataFrame({"a": [1]}), "demo", {"E": 1.0}, out_dir=tempfile.mkdtemp())
+    >>> out.name
+    'demo.csv'
+    """
+    out_dir = Path(out_dir) if out_dir is not None else PROCESSED
+    out_dir.mkdir(parents=True, exist_ok=True)
+    csv_path = out_dir / f"{name}.csv"
+    df.to_csv(csv_path, index=False, float_format="%.6g")
+    hashed = {}
+    for item in inputs:
+        item = Path(item)
+        files = sorted(p for p in item.rglob("*") if p.is_file()) if item.is_dir() else [item]
+        for f in files:
+            hashed[_relative(f)] = file_sha256(f)
+    record = {
+        "table": csv_path.name,
+        "pfdea_version": __version__,
+        "python": platform.python_version(),
+        "parameters": dict(parameters or {}),
+        "inputs_sha256": hashed,
+        "rows": int(len(df)),
+        "columns": [str(c) for c in df.columns],
+    }
+    (out_dir / f"{name}.json").write_text(json.dumps(record, indent=2, sort_keys=True, default=str) + "\n")
+    return csv_path

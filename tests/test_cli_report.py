@@ -1,0 +1,71 @@
+"""Command line, HTML report export and provenance records."""
+import json
+import subprocess
+import sys
+
+import nbformat
+import pandas as pd
+import pytest
+
+from pfdea import cli, provenance, report
+from pfdea.errors import InputError
+
+
+def test_help_lists_commands():
+    out = subprocess.run([sys.executable, "-m", "pfdea", "--help"], capture_output=True, text=True, check=True)
+    for cmd in ("run", "report", "phantom", "bench"):
+        assert cmd in out.stdout
+
+
+def test_phantom_skip_existing(tmp_path, capsys):
+    spec = tmp_path / "specimens" / "specimen_1"
+    spec.mkdir(parents=True)
+    (spec / "specimen.json").write_text("{}")
+    assert cli.main(["phantom", "--out", str(tmp_path), "--skip-existing"]) == 0
+    assert "skipped" in capsys.readouterr().out
+
+
+def test_unknown_command_fails():
+    with pytest.raises(SystemExit):
+        cli.main(["frobnicate"])
+
+
+def _tiny_notebook(path):
+    nb = nbformat.v4.new_notebook()
+    nb.cells = [
+        nbformat.v4.new_markdown_cell("# Tiny report\nA test notebook."),
+        nbformat.v4.new_code_cell(
+            "import matplotlib\nmatplotlib.use('Agg')\nimport matplotlib.pyplot as plt\n"
+            "%matplotlib inline\nplt.plot([0, 1], [1, 0]); plt.show()\nprint(6 * 7)"),
+    ]
+    nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+    nbformat.write(nb, path)
+
+
+def test_build_reports_embeds_images_and_indexes(tmp_path):
+    nb_path = tmp_path / "01_tiny.ipynb"
+    _tiny_notebook(nb_path)
+    before = nb_path.read_text()
+    written = report.build_reports([nb_path], out_dir=tmp_path / "reports", log=lambda *a: None)
+    html = written[0].read_text()
+    assert "data:image/png;base64" in html and "42" in html
+    index = (tmp_path / "reports" / "index.html").read_text()
+    assert "01_tiny.html" in index and "Tiny report" in index
+    assert nb_path.read_text() == before  # the stored notebook is not modified
+
+
+def test_missing_notebook_is_clear(tmp_path):
+    with pytest.raises(InputError, match="notebook not found"):
+        report.execute_notebook(tmp_path / "nope.ipynb")
+
+
+def test_save_table_writes_provenance(tmp_path):
+    src = tmp_path / "input.csv"
+    src.write_text("a\n1\n")
+    out = provenance.save_table(pd.DataFrame({"x": [1.5, 2.5]}), "t", {"E": 1.0}, [src], out_dir=tmp_path)
+    meta = json.loads((tmp_path / "t.json").read_text())
+    assert out.read_text().splitlines()[0] == "x"
+    assert meta["parameters"] == {"E": 1.0} and meta["rows"] == 2
+    assert list(meta["inputs_sha256"].values()) == [provenance.file_sha256(src)]
+    with pytest.raises(InputError, match="no such file"):
+        provenance.file_sha256(tmp_path / "missing.csv")
