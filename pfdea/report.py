@@ -7,6 +7,7 @@ embedded, and ``reports/index.html`` links them all.
 from __future__ import annotations
 
 import html
+import os
 import time
 from pathlib import Path
 
@@ -46,7 +47,15 @@ def execute_notebook(path: str | Path, timeout_s: int = 900, inplace: bool = Fal
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(nb, timeout=timeout_s, kernel_name="python3",
                             resources={"metadata": {"path": str(path.parent)}})
-    client.execute()
+    previous = os.environ.get("PFDEA_REPORT")
+    os.environ["PFDEA_REPORT"] = "1"  # the kernel inherits it: interactive figures embed plotly.js
+    try:
+        client.execute()
+    finally:
+        if previous is None:
+            os.environ.pop("PFDEA_REPORT", None)
+        else:
+            os.environ["PFDEA_REPORT"] = previous
     if inplace:
         nbformat.write(nb, path)
     return nb

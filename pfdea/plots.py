@@ -1,0 +1,167 @@
+"""Figures shared by the notebooks: face-value maps, film maps, Bland-Altman, interactive 3-D meshes.
+
+All functions draw on a given matplotlib ``Axes`` (or return a plotly figure) and return it, so
+notebooks stay thin and every figure of the same kind looks the same.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import InputError
+
+
+def _face_values(mesh, values, name="values"):
+    values = np.asarray(values, dtype=float)
+    if values.shape != (len(mesh.faces),):
+        raise InputError(f"{name}: expected one value per face ({len(mesh.faces)}), got shape {values.shape}")
+    return values
+
+
+def project(points, T_frame_world=None):
+    """Points expressed in a frame (``T_frame_world @ p``); identity when no frame is given.
+
+    Examples
+    --------
+    >>> project(np.array([[1.0, 2.0, 3.0]])).tolist()
+    [[1.0, 2.0, 3.0]]
+    """
+    points = np.asarray(points, dtype=float)
+    if T_frame_world is None:
+        return points
+    T = np.asarray(T_frame_world, dtype=float)
+    return points @ T[:3, :3].T + T[:3, 3]
+
+
+def face_map(ax, mesh, values, T_frame_world=None, axes=(0, 2), cmap="viridis", vmin=None, vmax=None,
+             label="", mask=None, colorbar=True):
+    """Draw per-face values of a surface seen along one axis of a frame (a flat "map").
+
+    Parameters
+    ----------
+    ax : matplotlib Axes
+    mesh : trimesh.Trimesh
+    values : (n_faces,) array
+    T_frame_world : 4x4, optional
+        Frame to view the surface in (e.g. the inverse of the patellar frame); identity if omitted.
+    axes : (int, int)
+        Which frame coordinates go to the plot's x and y (default x = medial-lateral, y = superior).
+    mask : (n_faces,) bool, optional
+        Faces to draw (others are drawn light grey), e.g. ``result.in_contact``.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt, trimesh
+    >>> m = trimesh.creation.box()
+    >>> ax = face_map(plt.subplots()[1], m, np.arange(len(m.faces)), axes=(0, 1))
+    """
+    from matplotlib.collections import PolyCollection
+
+    values = _face_values(mesh, values)
+    verts = project(mesh.vertices, T_frame_world)
+    tri = verts[mesh.faces][:, :, list(axes)]
+    shown = np.ones(len(values), bool) if mask is None else np.asarray(mask, bool)
+    if (~shown).any():
+        ax.add_collection(PolyCollection(tri[~shown], facecolors="0.88", edgecolors="none"))
+    coll = PolyCollection(tri[shown], array=values[shown], cmap=cmap, edgecolors="none")
+    if vmin is not None or vmax is not None:
+        coll.set_clim(vmin, vmax)
+    ax.add_collection(coll)
+    ax.set_xlim(tri[..., 0].min(), tri[..., 0].max())
+    ax.set_ylim(tri[..., 1].min(), tri[..., 1].max())
+    ax.set_aspect("equal")
+    if colorbar:
+        ax.figure.colorbar(coll, ax=ax, label=label, shrink=0.8)
+    return ax
+
+
+def sensor_map(ax, pressure, spacing_mm=(1.27, 1.27), vmin=0.0, vmax=None, cmap="viridis", label="MPa",
+               colorbar=True):
+    """Draw one pressure-film frame (rows x cols, MPa) with millimetre axes.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> ax = sensor_map(plt.subplots()[1], np.eye(4))
+    """
+    pressure = np.asarray(pressure, dtype=float)
+    if pressure.ndim != 2:
+        raise InputError(f"pressure: expected a 2-D frame, got shape {pressure.shape}")
+    rows, cols = pressure.shape
+    extent = (0, cols * spacing_mm[1], rows * spacing_mm[0], 0)
+    shown = np.ma.masked_less_equal(pressure, 0.0)
+    im = ax.imshow(shown, extent=extent, vmin=vmin, vmax=vmax, cmap=cmap, interpolation="nearest")
+    ax.set_xlabel("film column (mm)")
+    ax.set_ylabel("film row (mm)")
+    if colorbar:
+        ax.figure.colorbar(im, ax=ax, label=label, shrink=0.8)
+    return ax
+
+
+def bland_altman_plot(ax, model, reference, ba=None, label=None, **scatter_kw):
+    """Bland-Altman plot: difference (model - reference) against the mean, with bias and 95 % limits.
+
+    ``ba`` is a :class:`pfdea.stats.BlandAltman`; computed with :func:`pfdea.stats.bland_altman` if omitted.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import matplotlib.pyplot as plt
+    >>> ax = bland_altman_plot(plt.subplots()[1], [1.0, 2.0, 3.1, 4.2], [1.1, 1.9, 3.0, 4.0])
+    """
+    from . import stats
+
+    model = np.asarray(model, dtype=float)
+    reference = np.asarray(reference, dtype=float)
+    ba = ba if ba is not None else stats.bland_altman(model, reference)
+    ax.scatter((model + reference) / 2, model - reference, label=label, **scatter_kw)
+    for y, style in ((ba.bias, "-"), (ba.lower, "--"), (ba.upper, "--")):
+        ax.axhline(y, color="0.3", linestyle=style, linewidth=1)
+    ax.set_xlabel("mean of model and reference")
+    ax.set_ylabel("model - reference")
+    return ax
+
+
+def mesh3d_figure(mesh, values, title="", colorbar_title="", cmap="Viridis", cmin=None, cmax=None):
+    """Interactive plotly ``Mesh3d`` of a surface coloured by per-face values (rotate it in the browser).
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> m = trimesh.creation.icosphere(subdivisions=1)
+    >>> fig = mesh3d_figure(m, np.zeros(len(m.faces)))
+    >>> fig.data[0].type
+    'mesh3d'
+    """
+    import plotly.graph_objects as go
+
+    values = _face_values(mesh, values)
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    trace = go.Mesh3d(x=v[:, 0], y=v[:, 1], z=v[:, 2], i=f[:, 0], j=f[:, 1], k=f[:, 2],
+                      intensity=values, intensitymode="cell", colorscale=cmap, cmin=cmin, cmax=cmax,
+                      colorbar=dict(title=colorbar_title), flatshading=True)
+    fig = go.Figure(trace)
+    fig.update_layout(title=title, scene=dict(aspectmode="data"), margin=dict(l=0, r=0, t=40, b=0),
+                      height=450)
+    return fig
+
+
+def show_interactive(fig):
+    """Display a plotly figure as self-contained HTML in the notebook (exported reports keep it).
+
+    When the notebook is executed by ``pfdea report`` (environment variable ``PFDEA_REPORT=1``) the
+    plotly.js library is embedded once per notebook, so the HTML report works offline; in the stored
+    notebooks it is linked instead, to keep them small. The output is volatile (random element ids):
+    notebooks mark such cells ``# NBVAL_IGNORE_OUTPUT``.
+    """
+    import os
+
+    from IPython.display import HTML, display
+
+    if os.environ.get("PFDEA_REPORT") == "1":
+        include = not getattr(show_interactive, "_js_done", False)
+        show_interactive._js_done = True
+    else:
+        include = "cdn"
+    display(HTML(fig.to_html(include_plotlyjs=include, full_html=False)))
