@@ -1,0 +1,826 @@
+"""Rigid transforms, plane fits, registration-block frames, anatomical frames and joint angles.
+
+Conventions (see DESIGN.md): 4x4 homogeneous transforms, column vectors, ``p_to = T @ p_from``,
+named ``T_<to>_<from>``; millimetres and degrees in the public API.
+
+Anatomical frames ``T_world_body`` have, for right and left knees alike,
+
+* x = medial-lateral, pointing to the subject's **right**,
+* y = anterior,
+* z = superior,
+
+so ``x, y, z`` is right-handed (``x cross y = z``). Joint angles follow Grood & Suntay (1983) on
+these axes (see :func:`joint_angles`).
+"""
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from pfdea.errors import InputError
+
+__all__ = [
+    "is_rigid", "check_rigid", "invert", "compose", "apply", "rotation", "from_rt",
+    "read_tfm", "from_row_major", "fit_plane", "block_frame", "digitized_cube_faces",
+    "experimental_pose", "relative_experimental_pose", "chain", "anatomical_frame", "joint_angles",
+    "pose_from_joint_angles", "rotation_angle_deg", "nearest_rotation", "LANDMARK_KEYS",
+]
+
+
+# --------------------------------------------------------------------------------------------
+# transforms
+# --------------------------------------------------------------------------------------------
+def _rigid_problem(T, tol: float) -> str | None:
+    """Return a description of why ``T`` is not a rigid 4x4 transform, or None when it is."""
+    T = np.asarray(T)
+    if T.shape != (4, 4):
+        return f"has shape {T.shape}, expected (4, 4)"
+    if not np.issubdtype(T.dtype, np.number):
+        return f"has non-numeric dtype {T.dtype}"
+    T = T.astype(float)
+    if not np.all(np.isfinite(T)):
+        return "contains NaN or inf"
+    last = T[3]
+    if np.max(np.abs(last - [0.0, 0.0, 0.0, 1.0])) > tol:
+        return f"last row is {np.array2string(last, precision=6)}, expected [0 0 0 1]"
+    R = T[:3, :3]
+    ortho = float(np.max(np.abs(R.T @ R - np.eye(3))))
+    det = float(np.linalg.det(R))
+    if det < 0:
+        return f"rotation part has det {det:.6f} < 0: a reflection, not a rotation"
+    if ortho > tol:
+        return (f"rotation part is not orthonormal: max |R^T R - I| = {ortho:.3g} "
+                f"(tolerance {tol:g}); det = {det:.6f} (scale or shear?)")
+    return None
+
+
+def is_rigid(T, tol: float = 1e-6) -> bool:
+    """True when ``T`` is a 4x4 rigid transform: finite, orthonormal rotation, det +1, last row 0 0 0 1.
+
+    Parameters
+    ----------
+    T : array_like
+        Candidate transform.
+    tol : float
+        Tolerance on ``max |R^T R - I|`` and on the last row.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> is_rigid(np.eye(4)), is_rigid(np.diag([-1.0, 1, 1, 1])), is_rigid(np.eye(3))
+    (True, False, False)
+    """
+    try:
+        return _rigid_problem(T, tol) is None
+    except (TypeError, ValueError):
+        return False
+
+
+def check_rigid(T, name: str = "T", tol: float = 1e-6) -> np.ndarray:
+    """Return ``T`` as a float (4, 4) array, or raise :class:`InputError` saying what is wrong.
+
+    Parameters
+    ----------
+    T : array_like
+        Candidate 4x4 homogeneous transform.
+    name : str
+        Name used in the error message (the argument or file it came from).
+    tol : float
+        Tolerance, as in :func:`is_rigid`.
+
+    Returns
+    -------
+    ndarray, shape (4, 4)
+
+    Raises
+    ------
+    InputError
+        For a wrong shape, NaN/inf, a non-orthonormal rotation (the message gives by how much),
+        a reflection (det -1) or a last row other than ``0 0 0 1``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> check_rigid(np.eye(4)).shape
+    (4, 4)
+    >>> try:
+    ...     check_rigid(np.diag([1.0, 1, -1, 1]), name="T_lab_ct")
+    ... except ValueError as err:
+    ...     print(err)
+    T_lab_ct: rotation part has det -1.000000 < 0: a reflection, not a rotation
+    """
+    try:
+        arr = np.asarray(T)
+        problem = _rigid_problem(arr, tol)
+    except (TypeError, ValueError) as err:
+        raise InputError(f"{name}: cannot be read as a 4x4 numeric array ({err})") from None
+    if problem is not None:
+        raise InputError(f"{name}: {problem}")
+    return arr.astype(float)
+
+
+def _check_rigid_stack(Ts, name: str, tol: float = 1e-6) -> np.ndarray:
+    """Vectorised rigidity check of a (4, 4) or (N, 4, 4) stack; returns an (N, 4, 4) float array."""
+    try:
+        arr = np.asarray(Ts, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InputError(f"{name}: cannot be read as numeric 4x4 transforms ({err})") from None
+    if arr.ndim == 2:
+        arr = arr[None]
+    if arr.ndim != 3 or arr.shape[1:] != (4, 4):
+        raise InputError(f"{name}: has shape {np.shape(Ts)}, expected (4, 4) or (N, 4, 4)")
+    R = arr[:, :3, :3]
+    ortho = np.max(np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)), axis=(1, 2))
+    det = np.linalg.det(R)
+    last = np.max(np.abs(arr[:, 3] - [0.0, 0.0, 0.0, 1.0]), axis=1)
+    bad = ~np.isfinite(arr).all(axis=(1, 2)) | (ortho > tol) | (det < 0) | (last > tol)
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise InputError(f"{name}[{i}] ({int(bad.sum())} of {len(arr)} bad): {_rigid_problem(arr[i], tol)}")
+    return arr
+
+
+def invert(T) -> np.ndarray:
+    """Inverse of a rigid transform (exact: ``[R^T, -R^T t]``).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> T = from_rt(rotation("z", 30)[:3, :3], [1.0, 2.0, 3.0])
+    >>> np.allclose(invert(T) @ T, np.eye(4))
+    True
+    """
+    T = check_rigid(T, "invert(T)")
+    R, t = T[:3, :3], T[:3, 3]
+    return from_rt(R.T, -R.T @ t)
+
+
+def compose(*Ts) -> np.ndarray:
+    """Product ``Ts[0] @ Ts[1] @ ...`` of rigid transforms (each checked), e.g.
+    ``compose(T_lab_ct, T_ct_mr) = T_lab_mr``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> T = compose(from_rt(np.eye(3), [1, 0, 0]), rotation("z", 90))
+    >>> np.round(apply(T, [[1.0, 0, 0]]), 6)
+    array([[1., 1., 0.]])
+    """
+    if not Ts:
+        raise InputError("compose(): needs at least one transform")
+    out = np.eye(4)
+    for i, T in enumerate(Ts):
+        out = out @ check_rigid(T, f"compose() argument {i}")
+    return out
+
+
+def apply(T, points) -> np.ndarray:
+    """Apply a rigid transform to points: ``(T @ [p, 1])[:3]`` for each row of an (N, 3) array.
+
+    A single point of shape (3,) gives a (3,) result.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> apply(from_rt(np.eye(3), [0, 0, 5.0]), [1.0, 2.0, 3.0])
+    array([1., 2., 8.])
+    """
+    T = check_rigid(T, "apply(T)")
+    p = _as_points(points, "apply(points)", min_points=0, allow_single=True)
+    out = p @ T[:3, :3].T + T[:3, 3]
+    return out[0] if np.ndim(points) == 1 else out
+
+
+def rotation(axis, angle_deg: float) -> np.ndarray:
+    """4x4 rotation by ``angle_deg`` (right-hand rule) about ``axis`` ("x", "y", "z" or a 3-vector).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> np.round(apply(rotation("z", 90), [1.0, 0, 0]), 6)
+    array([0., 1., 0.])
+    """
+    if isinstance(axis, str):
+        key = axis.lower()
+        if key not in ("x", "y", "z"):
+            raise InputError(f"rotation(axis): {axis!r} is not 'x', 'y', 'z' or a 3-vector")
+        axis = np.eye(3)["xyz".index(key)]
+    a = np.asarray(axis, dtype=float)
+    if a.shape != (3,) or not np.all(np.isfinite(a)) or np.linalg.norm(a) < 1e-12:
+        raise InputError(f"rotation(axis): {axis!r} must be a finite non-zero 3-vector")
+    if not np.isfinite(angle_deg):
+        raise InputError(f"rotation(angle_deg): {angle_deg!r} is not finite")
+    return from_rt(_axis_angle_matrix(a / np.linalg.norm(a), np.radians(angle_deg)), np.zeros(3))
+
+
+def _axis_angle_matrix(unit_axes, angles_rad) -> np.ndarray:
+    """Rodrigues rotation matrices; broadcasts (3,)/(N, 3) unit axes with scalar/(N,) angles."""
+    k = np.asarray(unit_axes, dtype=float)
+    th = np.asarray(angles_rad, dtype=float)
+    K = np.zeros(np.broadcast_shapes(k.shape[:-1], th.shape) + (3, 3))
+    k = np.broadcast_to(k, K.shape[:-1])
+    K[..., 0, 1], K[..., 0, 2] = -k[..., 2], k[..., 1]
+    K[..., 1, 0], K[..., 1, 2] = k[..., 2], -k[..., 0]
+    K[..., 2, 0], K[..., 2, 1] = -k[..., 1], k[..., 0]
+    s, c = np.sin(th)[..., None, None], np.cos(th)[..., None, None]
+    return np.eye(3) + s * K + (1 - c) * (K @ K)
+
+
+def from_rt(R, t) -> np.ndarray:
+    """4x4 transform from a 3x3 rotation ``R`` and a translation ``t`` (mm); ``R`` is checked.
+
+    Examples
+    --------
+    >>> from_rt([[1, 0, 0], [0, 1, 0], [0, 0, 1]], [1, 2, 3])[:3, 3]
+    array([1., 2., 3.])
+    """
+    try:
+        R = np.asarray(R, dtype=float)
+        t = np.asarray(t, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InputError(f"from_rt(): R and t must be numeric ({err})") from None
+    if R.shape != (3, 3):
+        raise InputError(f"from_rt(R): has shape {R.shape}, expected (3, 3)")
+    if t.shape != (3,):
+        raise InputError(f"from_rt(t): has shape {t.shape}, expected (3,)")
+    T = np.eye(4)
+    T[:3, :3], T[:3, 3] = R, t
+    return check_rigid(T, "from_rt(R, t)")
+
+
+def read_tfm(path) -> np.ndarray:
+    """Read a 4x4 transform text file as exported by Geomagic (``.tfm``: four numbers per row).
+
+    Blank lines and lines starting with ``#`` are ignored; commas are accepted as separators.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> with tempfile.NamedTemporaryFile("w", suffix=".tfm", delete=False) as f:
+    ...     _ = f.write("1 0 0 5\\n0 1 0 0\\n0 0 1 0\\n0 0 0 1\\n")
+    >>> float(read_tfm(f.name)[0, 3])
+    5.0
+    >>> os.remove(f.name)
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: transform file not found")
+    rows = []
+    for k, line in enumerate(path.read_text().splitlines(), 1):
+        line = line.strip()
+        if not line or line.startswith("#"):
+            continue
+        parts = line.replace(",", " ").split()
+        try:
+            values = [float(v) for v in parts]
+        except ValueError:
+            raise InputError(f"{path}, line {k}: {line!r} is not four numbers") from None
+        if len(values) != 4:
+            raise InputError(f"{path}, line {k}: has {len(values)} numbers, expected 4")
+        rows.append(values)
+    if len(rows) != 4:
+        raise InputError(f"{path}: has {len(rows)} rows of numbers, expected 4")
+    return check_rigid(np.array(rows), str(path))
+
+
+def from_row_major(values16, name: str = "values16") -> np.ndarray:
+    """4x4 transform(s) from row-major values ``t00 t01 ... t33``: shape (16,) -> (4, 4),
+    (N, 16) -> (N, 4, 4) (e.g. the ``t00..t33`` columns of a DSX trial CSV). Each is checked.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from_row_major(np.eye(4).ravel()).shape, from_row_major(np.tile(np.eye(4).ravel(), (5, 1))).shape
+    ((4, 4), (5, 4, 4))
+    """
+    try:
+        v = np.asarray(values16, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InputError(f"{name}: not numeric ({err})") from None
+    if v.shape[-1:] != (16,) or v.ndim not in (1, 2):
+        raise InputError(f"{name}: has shape {v.shape}, expected (16,) or (N, 16)")
+    Ts = _check_rigid_stack(v.reshape(-1, 4, 4), name)
+    return Ts[0] if v.ndim == 1 else Ts
+
+
+def rotation_angle_deg(T) -> float:
+    """Angle (degrees) of the rotation part of a rigid transform (0 for a pure translation).
+
+    Examples
+    --------
+    >>> round(rotation_angle_deg(rotation([1, 1, 0], 7.5)), 9)
+    7.5
+    """
+    R = check_rigid(T, "rotation_angle_deg(T)")[:3, :3]
+    # atan2(|skew part| = 2 sin(angle), trace - 1 = 2 cos(angle)): accurate at small and large angles
+    skew = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    return float(np.degrees(np.arctan2(np.linalg.norm(skew), np.trace(R) - 1.0)))
+
+
+# --------------------------------------------------------------------------------------------
+# points, planes, registration blocks
+# --------------------------------------------------------------------------------------------
+def _as_points(points, name: str, min_points: int = 1, allow_single: bool = False) -> np.ndarray:
+    """Validate an (N, 3) finite float array (or a single (3,) point when allowed)."""
+    try:
+        p = np.asarray(points, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InputError(f"{name}: not a numeric (N, 3) array ({err})") from None
+    if allow_single and p.shape == (3,):
+        p = p[None]
+    if p.ndim != 2 or p.shape[1] != 3:
+        raise InputError(f"{name}: has shape {p.shape}, expected (N, 3)")
+    if not np.all(np.isfinite(p)):
+        raise InputError(f"{name}: contains NaN or inf")
+    if len(p) < min_points:
+        raise InputError(f"{name}: has {len(p)} points, needs at least {min_points}")
+    return p
+
+
+def fit_plane(points, return_rms: bool = False, name: str = "points"):
+    """Least-squares plane through 3-D points (total least squares by SVD; seed Eq. 4.3-4.4).
+
+    Parameters
+    ----------
+    points : (N, 3) array_like
+        At least 3 non-collinear points (mm).
+    return_rms : bool
+        Also return the RMS of the point-to-plane distances (mm).
+    name : str
+        Name used in error messages.
+
+    Returns
+    -------
+    normal : (3,) ndarray
+        Unit normal. Its sign is arbitrary but deterministic (largest-magnitude component
+        positive); callers that need an orientation (e.g. :func:`block_frame`) set it.
+    centroid : (3,) ndarray
+        A point on the plane (the centroid of the points).
+    rms : float, only when ``return_rms``
+        RMS residual distance.
+
+    Raises
+    ------
+    InputError
+        Fewer than 3 points, NaN/inf, or collinear (or coincident) points.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> n, c, rms = fit_plane([[0, 0, 1.0], [1, 0, 1], [0, 1, 1], [1, 1, 1]], return_rms=True)
+    >>> np.round(n, 6), np.round(c, 6), round(rms, 9)
+    (array([0., 0., 1.]), array([0.5, 0.5, 1. ]), 0.0)
+    """
+    p = _as_points(points, name, min_points=3)
+    centroid = p.mean(axis=0)
+    _, s, vt = np.linalg.svd(p - centroid, full_matrices=False)
+    scale = max(s[0], 1e-300)
+    if s[0] < 1e-12 or s[1] / scale < 1e-9:
+        raise InputError(f"{name}: the {len(p)} points are collinear or coincident; "
+                         "a plane needs points spread in two directions")
+    normal = vt[2]
+    normal = normal * np.sign(normal[np.argmax(np.abs(normal))])
+    if return_rms:
+        return normal, centroid, float(s[2] / np.sqrt(len(p)))
+    return normal, centroid
+
+
+def nearest_rotation(M) -> np.ndarray:
+    """Nearest rotation (Frobenius norm, det +1) to a 3x3 matrix, by SVD.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> np.allclose(nearest_rotation(2 * np.eye(3)), np.eye(3))
+    True
+    """
+    U, _, Vt = np.linalg.svd(np.asarray(M, dtype=float))
+    D = np.diag([1.0, 1.0, np.sign(np.linalg.det(U @ Vt)) or 1.0])
+    return U @ D @ Vt
+
+
+def block_frame(face_x_pts, face_y_pts, face_z_pts, return_rms: bool = False):
+    """Frame of a registration cube from points digitised on three faces that share a corner
+    (seed 3.1.2.3, 4.1.1.2, Eq. 4.3-4.4; Fig. 4.6).
+
+    Each face is fitted by :func:`fit_plane`. The **origin** is the corner where the three fitted
+    planes intersect. The **axes** come from the three plane normals:
+
+    1. sign: each normal is first oriented *into* the cube, i.e. from the face towards the
+       centroid of the points of the two other faces (these lie on the cube, hence on the
+       interior side of the face). Axis ``x`` belongs to ``face_x_pts`` and so on.
+    2. handedness: if these inward normals (x, y, z) form a right-handed triple the cube lies in
+       the frame's positive octant (axes run along the cube edges out of the corner); if the
+       face labelling makes them left-handed, all three are flipped to the outward normals.
+       This depends only on which physical face carries which label, so the same physical cube
+       gives the same block-fixed frame in MR and in the lab.
+    3. orthonormality: the nearest rotation (SVD) to the matrix of the three unit normals.
+
+    Parameters
+    ----------
+    face_x_pts, face_y_pts, face_z_pts : (N, 3) array_like
+        Points on each face (mm), at least 3 non-collinear per face.
+    return_rms : bool
+        Also return the three plane-fit RMS residuals (mm).
+
+    Returns
+    -------
+    T_world_block : (4, 4) ndarray
+        Maps block coordinates to the frame of the points (MR or lab).
+    rms : (3,) ndarray, only when ``return_rms``
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> g = np.linspace(1, 9, 5)
+    >>> u, v = [a.ravel() for a in np.meshgrid(g, g)]
+    >>> zero = np.zeros_like(u)
+    >>> T = block_frame(np.c_[zero, u, v], np.c_[u, zero, v], np.c_[u, v, zero])  # cube [0,10]^3
+    >>> np.round(T, 6) + 0.0
+    array([[1., 0., 0., 0.],
+           [0., 1., 0., 0.],
+           [0., 0., 1., 0.],
+           [0., 0., 0., 1.]])
+    """
+    faces = [_as_points(p, f"block_frame({k})", min_points=3)
+             for p, k in zip((face_x_pts, face_y_pts, face_z_pts), ("face_x_pts", "face_y_pts", "face_z_pts"))]
+    fits = [fit_plane(p, return_rms=True, name=f"block_frame(face_{a}_pts)") for p, a in zip(faces, "xyz")]
+    normals = np.array([f[0] for f in fits])
+    centroids = np.array([f[1] for f in fits])
+    rms = np.array([f[2] for f in fits])
+    for i in range(3):
+        others = np.vstack([faces[j] for j in range(3) if j != i]).mean(axis=0)
+        if normals[i] @ (others - centroids[i]) < 0:
+            normals[i] = -normals[i]
+    N = normals.T  # columns: inward normals
+    det = np.linalg.det(N)
+    gram = np.abs(normals @ normals.T - np.eye(3)).max()
+    if abs(det) < 0.5 or gram > 0.5:
+        raise InputError(f"block_frame: the three face planes are far from mutually perpendicular "
+                         f"(max |n_i . n_j| = {gram:.3f}); are the faces labelled correctly and adjacent?")
+    if det < 0:
+        N = -N
+    R = nearest_rotation(N)
+    corner = np.linalg.solve(normals, np.einsum("ij,ij->i", normals, centroids))
+    T = from_rt(R, corner)
+    return (T, rms) if return_rms else T
+
+
+def digitized_cube_faces(T_world_block, edge_mm: float = 10.0, n_per_face: int = 50,
+                         noise_mm: float = 0.02, margin_mm: float = 0.5, seed: int = 0):
+    """Synthetic digitiser points on the three faces of a registration cube that meet at its
+    block-frame corner, in the convention of :func:`block_frame`.
+
+    The cube is ``[0, edge_mm]^3`` in block coordinates; the faces are ``x = 0``, ``y = 0`` and
+    ``z = 0`` (so ``block_frame`` of the noise-free points returns ``T_world_block``). Points are
+    uniform on each face, ``margin_mm`` away from its edges, moved by ``T_world_block`` and given
+    isotropic Gaussian noise of SD ``noise_mm`` (0.02 mm: about a Faro arm's precision).
+
+    Returns
+    -------
+    face_x_pts, face_y_pts, face_z_pts : (n_per_face, 3) ndarrays
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> T = from_rt(rotation("z", 25)[:3, :3], [10.0, 20.0, 30.0])
+    >>> faces = digitized_cube_faces(T, noise_mm=0.0, seed=1)
+    >>> np.allclose(block_frame(*faces), T)
+    True
+    """
+    T = check_rigid(T_world_block, "T_world_block")
+    for label, v in (("edge_mm", edge_mm), ("noise_mm", noise_mm), ("margin_mm", margin_mm)):
+        if not np.isfinite(v) or v < 0:
+            raise InputError(f"digitized_cube_faces({label}): {v!r} must be a finite number >= 0")
+    if not 0 <= margin_mm < edge_mm / 2:
+        raise InputError(f"digitized_cube_faces: margin_mm={margin_mm} must be below edge_mm / 2")
+    if int(n_per_face) != n_per_face or n_per_face < 3:
+        raise InputError(f"digitized_cube_faces(n_per_face): {n_per_face!r} must be an integer >= 3")
+    rng = np.random.default_rng(seed)
+    faces = []
+    for axis in range(3):
+        p = np.zeros((int(n_per_face), 3))
+        others = [k for k in range(3) if k != axis]
+        p[:, others] = rng.uniform(margin_mm, edge_mm - margin_mm, (int(n_per_face), 2))
+        faces.append(apply(T, p) + rng.normal(0.0, noise_mm, p.shape))
+    return tuple(faces)
+
+
+# --------------------------------------------------------------------------------------------
+# positioning chains (Eq. 4.5 / App. B.1.4; App. D)
+# --------------------------------------------------------------------------------------------
+def experimental_pose(T_mr_block, T_lab_block) -> np.ndarray:
+    """Transform that puts a body's MR-frame mesh in its experimental (lab) position, from its
+    registration-block frame seen in MR and in the lab (seed Eq. 4.5, App. B.1.4):
+    ``T_lab_mr = T_lab_block @ inv(T_mr_block)``.
+
+    Accepts one block pose each, or (N, 4, 4) stacks (broadcast: one MR pose, N lab poses).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> T_mr_block = from_rt(rotation("x", 10)[:3, :3], [5, 0, 0])
+    >>> T_lab_mr_true = from_rt(rotation("z", 30)[:3, :3], [1, 2, 3])
+    >>> np.allclose(experimental_pose(T_mr_block, T_lab_mr_true @ T_mr_block), T_lab_mr_true)
+    True
+    """
+    A = _check_rigid_stack(T_mr_block, "T_mr_block")
+    B = _check_rigid_stack(T_lab_block, "T_lab_block")
+    _check_counts(len(A), len(B), "experimental_pose(): T_mr_block", "T_lab_block")
+    out = B @ _invert_stack(A)
+    single = np.ndim(T_mr_block) == 2 and np.ndim(T_lab_block) == 2
+    return out[0] if single else out
+
+
+def relative_experimental_pose(T_mr_femur_block, T_lab_femur_block, T_mr_patella_block,
+                               T_lab_patella_block) -> np.ndarray:
+    """Transform that moves the MR-frame patella to its loaded position relative to the femur,
+    which stays where it is in MR (the relative positioning of seed App. B.1.4):
+
+    ``T = inv(T_lab_mr_femur) @ T_lab_mr_patella
+        = T_mr_fblock @ inv(T_lab_fblock) @ T_lab_pblock @ inv(T_mr_pblock)``.
+
+    Apply it to the patellar bone and cartilage; leave the femur unchanged. Contact results are
+    then the same as with both bodies moved to the lab frame (rigid invariance), in the MR frame.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> F, P = from_rt(np.eye(3), [0, 0, 10]), from_rt(np.eye(3), [0, 30, 10])
+    >>> move = from_rt(rotation("x", -20)[:3, :3], [0, -3, -5])   # patella moves in the lab
+    >>> lab = rotation("z", 40)                                   # and the lab frame differs
+    >>> T = relative_experimental_pose(F, lab @ F, P, lab @ move @ P)
+    >>> np.allclose(T, move)
+    True
+    """
+    T_lab_mr_f = _check_rigid_stack(experimental_pose(T_mr_femur_block, T_lab_femur_block), "femur")
+    T_lab_mr_p = _check_rigid_stack(experimental_pose(T_mr_patella_block, T_lab_patella_block), "patella")
+    out = _invert_stack(T_lab_mr_f) @ T_lab_mr_p
+    single = all(np.ndim(t) == 2 for t in (T_mr_femur_block, T_lab_femur_block,
+                                            T_mr_patella_block, T_lab_patella_block))
+    return out[0] if single else out
+
+
+def chain(T_lab_ct, T_ct_mr) -> np.ndarray:
+    """App. D chain per frame: ``T_lab_mr = T_lab_ct @ T_ct_mr``, vectorised.
+
+    Parameters
+    ----------
+    T_lab_ct : (4, 4) or (N, 4, 4)
+        Per-frame DSX tracking transforms of one bone (e.g. from :func:`from_row_major`).
+    T_ct_mr : (4, 4) or (N, 4, 4)
+        The MR-to-CT shape-matching transform of the same bone.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> frames = np.stack([rotation("x", a) for a in (0, 10, 20)])
+    >>> chain(frames, from_rt(np.eye(3), [1, 0, 0])).shape
+    (3, 4, 4)
+    """
+    A = _check_rigid_stack(T_lab_ct, "T_lab_ct")
+    B = _check_rigid_stack(T_ct_mr, "T_ct_mr")
+    _check_counts(len(A), len(B), "chain(): T_lab_ct", "T_ct_mr")
+    out = A @ B
+    return out[0] if np.ndim(T_lab_ct) == 2 and np.ndim(T_ct_mr) == 2 else out
+
+
+def _check_counts(n_a: int, n_b: int, name_a: str, name_b: str) -> None:
+    if n_a != n_b and 1 not in (n_a, n_b):
+        raise InputError(f"{name_a} has {n_a} transforms but {name_b} has {n_b}; "
+                         "need equal counts or a single one")
+
+
+def _invert_stack(Ts: np.ndarray) -> np.ndarray:
+    R = Ts[:, :3, :3]
+    Rt = np.transpose(R, (0, 2, 1))
+    out = np.tile(np.eye(4), (len(Ts), 1, 1))
+    out[:, :3, :3] = Rt
+    out[:, :3, 3] = -np.einsum("nij,nj->ni", Rt, Ts[:, :3, 3])
+    return out
+
+
+# --------------------------------------------------------------------------------------------
+# anatomical frames and the Grood & Suntay joint coordinate system
+# --------------------------------------------------------------------------------------------
+#: Landmark names each body needs in ``landmarks.json`` (further keys are ignored).
+LANDMARK_KEYS = {
+    "femur": ("medial_epicondyle", "lateral_epicondyle", "shaft_proximal", "shaft_distal"),
+    "tibia": ("medial_condyle", "lateral_condyle", "shaft_proximal", "shaft_distal"),
+    "patella": ("superior", "inferior", "medial", "lateral"),
+}
+
+
+def _side_sign(side: str) -> float:
+    if side not in ("R", "L"):
+        raise InputError(f"side: {side!r} must be 'R' or 'L'")
+    return 1.0 if side == "R" else -1.0
+
+
+def anatomical_frame(body: str, landmarks: Mapping, side: str = "R") -> np.ndarray:
+    """Anatomical frame ``T_world_body`` of the femur, tibia or patella from digitised landmarks
+    (seed 3.1.2.3, Grood & Suntay 1983).
+
+    Axes, for right and left knees alike: x = medial-lateral pointing to the subject's right,
+    y = anterior, z = superior (right-handed). The long axis is primary:
+
+    * femur: z from ``shaft_distal`` to ``shaft_proximal`` (the point 10 cm up the shaft);
+      x along the epicondylar line made perpendicular to z; origin at the midpoint of the
+      epicondyles.
+    * tibia: the same with ``medial_condyle`` / ``lateral_condyle``; origin at their midpoint.
+    * patella: z from ``inferior`` to ``superior``; x along medial-lateral made perpendicular to
+      z; origin on the medial-lateral line at the foot of the perpendicular from the
+      superior-inferior midpoint (as in seed App. B.1.3).
+
+    For ``side="R"`` x runs from medial to lateral, for ``side="L"`` from lateral to medial;
+    y = z cross x.
+
+    Parameters
+    ----------
+    body : {"femur", "tibia", "patella"}
+    landmarks : mapping
+        Landmark name -> (3,) point in the world frame (mm); see :data:`LANDMARK_KEYS`.
+    side : {"R", "L"}
+
+    Returns
+    -------
+    T_world_body : (4, 4) ndarray
+
+    Examples
+    --------
+    >>> lm = {"superior": [0, 2, 20], "inferior": [0, 2, -20], "medial": [-20, 0, 0],
+    ...       "lateral": [20, 0, 0]}
+    >>> import numpy as np
+    >>> np.round(anatomical_frame("patella", lm, side="R"), 6) + 0.0
+    array([[1., 0., 0., 0.],
+           [0., 1., 0., 0.],
+           [0., 0., 1., 0.],
+           [0., 0., 0., 1.]])
+    """
+    if body not in LANDMARK_KEYS:
+        raise InputError(f"anatomical_frame(body): {body!r} is not one of {sorted(LANDMARK_KEYS)}")
+    s = _side_sign(side)
+    if not isinstance(landmarks, Mapping):
+        raise InputError(f"anatomical_frame: landmarks for {body} must be a dict of name -> [x, y, z]")
+    missing = [k for k in LANDMARK_KEYS[body] if k not in landmarks]
+    if missing:
+        raise InputError(f"anatomical_frame: {body} landmarks are missing {missing} "
+                         f"(has {sorted(landmarks)})")
+    p = {k: _as_points(landmarks[k], f"{body} landmark {k!r}", allow_single=True)[0]
+         for k in LANDMARK_KEYS[body]}
+    if body == "patella":
+        long_axis = p["superior"] - p["inferior"]
+        med, lat = p["medial"], p["lateral"]
+    else:
+        long_axis = p["shaft_proximal"] - p["shaft_distal"]
+        pre = "epicondyle" if body == "femur" else "condyle"
+        med, lat = p[f"medial_{pre}"], p[f"lateral_{pre}"]
+    ml = s * (lat - med)
+    if np.linalg.norm(long_axis) < 1e-9 or np.linalg.norm(ml) < 1e-9:
+        raise InputError(f"anatomical_frame: {body} landmarks coincide (zero-length long or "
+                         "medial-lateral axis)")
+    z = long_axis / np.linalg.norm(long_axis)
+    y = np.cross(z, ml)
+    if np.linalg.norm(y) < 1e-6 * np.linalg.norm(ml):
+        raise InputError(f"anatomical_frame: {body} medial-lateral line is parallel to its long axis")
+    y /= np.linalg.norm(y)
+    x = np.cross(y, z)
+    if body == "patella":
+        mid = 0.5 * (p["superior"] + p["inferior"])
+        u = (lat - med) / np.linalg.norm(lat - med)
+        origin = med + ((mid - med) @ u) * u
+    else:
+        origin = 0.5 * (med + lat)
+    return from_rt(np.column_stack([x, y, z]), origin)
+
+
+_ANGLE_KEYS = {
+    "PF": ("flexion_deg", "spin_deg", "tilt_deg", "shift_mm", "anterior_mm", "superior_mm"),
+    "TF": ("flexion_deg", "valgus_deg", "external_rotation_deg", "lateral_mm", "anterior_mm",
+           "distraction_mm"),
+}
+
+
+def _jcs_axes_in_prox(R_rel: np.ndarray) -> np.ndarray:
+    """Columns e1, e2, e3 of the JCS, expressed in the proximal frame."""
+    e1 = np.array([1.0, 0.0, 0.0])
+    e3 = R_rel[:, 2]
+    e2 = np.cross(e3, e1)
+    n = np.linalg.norm(e2)
+    if n < 1e-9:
+        raise InputError("joint_angles: distal long axis is parallel to the proximal medial-lateral "
+                         "axis (90 degrees of spin/varus): the joint coordinate system is undefined")
+    return np.column_stack([e1, e2 / n, e3])
+
+
+def joint_angles(T_world_prox, T_world_dist, joint: str = "PF", side: str = "R") -> dict:
+    """Grood & Suntay (1983) joint coordinate system angles and translations.
+
+    ``e1`` = proximal body's x (medial-lateral) axis, ``e3`` = distal body's z (long) axis,
+    ``e2 = e3 x e1`` (normalised), the floating axis (anterior at neutral). Proximal/distal are
+    femur/patella for ``joint="PF"`` and femur/tibia for ``joint="TF"``, both as anatomical
+    frames from :func:`anatomical_frame`. The rotation of the distal frame relative to the
+    proximal one is the intrinsic Cardan sequence ``R = Rx(a) Ry(b) Rz(g)`` (a about e1, b about
+    e2, g about e3), which is the JCS and is sequence independent. The translation of the distal
+    origin from the proximal origin is decomposed on the (non-orthogonal) basis e1, e2, e3:
+    ``d = q1 e1 + q2 e2 + q3 e3`` (Grood & Suntay).
+
+    Signs (``s = +1`` for ``side="R"``, ``-1`` for ``"L"``; the mirror of a right knee gives the
+    same numbers as the right knee):
+
+    ===========================  ==========  ==============================================
+    key                          value       positive means
+    ===========================  ==========  ==============================================
+    flexion_deg                  ``-a``      flexion (distal long axis tilts anteriorly)
+    spin_deg (PF)                ``-s b``    lateral spin: inferior pole moves laterally
+    valgus_deg (TF)              ``-s b``    valgus (abduction of the tibia); negative = varus
+    tilt_deg (PF)                ``-s g``    lateral tilt: anterior surface turns laterally
+    external_rotation_deg (TF)   ``-s g``    external rotation of the tibia; negative = internal
+    shift_mm (PF) / lateral_mm   ``s q1``    lateral shift / translation of the distal origin
+    anterior_mm                  ``q2``      distal origin anterior
+    superior_mm (PF)             ``q3``      patellar origin superior along the patellar axis
+    distraction_mm (TF)          ``-q3``     tibial origin distal along the tibial axis
+    ===========================  ==========  ==============================================
+
+    Parameters
+    ----------
+    T_world_prox, T_world_dist : (4, 4) array_like
+        Anatomical frames of the proximal and distal body in one world frame.
+    joint : {"PF", "TF"}
+    side : {"R", "L"}
+
+    Returns
+    -------
+    dict
+        The six keys above for the joint, floats (degrees, mm).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> D = pose_from_joint_angles({"flexion_deg": 30.0, "tilt_deg": 5.0, "shift_mm": 2.0})
+    >>> {k: round(v, 6) + 0.0 for k, v in joint_angles(np.eye(4), D).items()}
+    {'flexion_deg': 30.0, 'spin_deg': 0.0, 'tilt_deg': 5.0, 'shift_mm': 2.0, 'anterior_mm': 0.0, 'superior_mm': 0.0}
+    """
+    if joint not in _ANGLE_KEYS:
+        raise InputError(f"joint_angles(joint): {joint!r} must be 'PF' or 'TF'")
+    s = _side_sign(side)
+    P = check_rigid(T_world_prox, "T_world_prox")
+    D = check_rigid(T_world_dist, "T_world_dist")
+    R = P[:3, :3].T @ D[:3, :3]
+    d = P[:3, :3].T @ (D[:3, 3] - P[:3, 3])
+    a = np.arctan2(-R[1, 2], R[2, 2])
+    b = np.arctan2(R[0, 2], np.hypot(R[0, 0], R[0, 1]))
+    g = np.arctan2(-R[0, 1], R[0, 0])
+    q = np.linalg.solve(_jcs_axes_in_prox(R), d)
+    a, b, g = np.degrees([a, b, g])
+    k = _ANGLE_KEYS[joint]
+    third = q[2] if joint == "PF" else -q[2]
+    values = (-a, -s * b, -s * g, s * q[0], q[1], third)
+    return {key: float(v) + 0.0 for key, v in zip(k, values)}  # + 0.0: no "-0.0" in tables
+
+
+def pose_from_joint_angles(angles: Mapping, joint: str = "PF", side: str = "R",
+                           T_world_prox=None) -> np.ndarray:
+    """Inverse of :func:`joint_angles`: the distal frame ``T_world_dist`` with the given JCS
+    angles and translations relative to ``T_world_prox`` (identity by default).
+
+    Parameters
+    ----------
+    angles : mapping
+        Any subset of the keys :func:`joint_angles` returns for ``joint``; missing ones are 0.
+    joint : {"PF", "TF"}
+    side : {"R", "L"}
+    T_world_prox : (4, 4) array_like, optional
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> D = pose_from_joint_angles({"flexion_deg": 90.0}, joint="TF")
+    >>> np.round(D[:3, 2], 6) + 0.0        # tibial long axis now points anteriorly
+    array([0., 1., 0.])
+    """
+    if joint not in _ANGLE_KEYS:
+        raise InputError(f"pose_from_joint_angles(joint): {joint!r} must be 'PF' or 'TF'")
+    s = _side_sign(side)
+    keys = _ANGLE_KEYS[joint]
+    if not isinstance(angles, Mapping):
+        raise InputError("pose_from_joint_angles(angles): must be a dict of key -> value")
+    unknown = sorted(set(angles) - set(keys))
+    if unknown:
+        raise InputError(f"pose_from_joint_angles: unknown keys {unknown} for joint {joint}; "
+                         f"valid keys are {list(keys)}")
+    v = []
+    for key in keys:
+        x = angles.get(key, 0.0)
+        if not np.isfinite(x):
+            raise InputError(f"pose_from_joint_angles: {key} = {x!r} is not finite")
+        v.append(float(x))
+    a, b, g = np.radians([-v[0], -s * v[1], -s * v[2]])
+    q3 = v[5] if joint == "PF" else -v[5]
+    ex, ey, ez = np.eye(3)
+    R = _axis_angle_matrix(ex, a) @ _axis_angle_matrix(ey, b) @ _axis_angle_matrix(ez, g)
+    d = _jcs_axes_in_prox(R) @ np.array([s * v[3], v[4], q3])
+    P = np.eye(4) if T_world_prox is None else check_rigid(T_world_prox, "T_world_prox")
+    return P @ from_rt(R, d)
