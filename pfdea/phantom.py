@@ -1175,3 +1175,14 @@ def write_specimens(out_dir, seed: int = 0, numbers=(1, 2), edge_mm: float = 1.0
                             header={"SENSOR_TYPE": "5051", "SYNTHETIC": "true", "POSITION": pos, "TRIAL": k})
         out.append(folder)
     return out
+
+
+def cohort(seed: int = 0, ids=None):
+    """The synthetic Aim 3 gait cohort (6 controls, 5 PF OA): see :func:`pfdea.phantom_cohort.cohort`.
+
+    Kept here so that ``pfdea.phantom.cohort`` (the public name in DESIGN.md) works; the cohort
+    generator itself lives in :mod:`pfdea.phantom_cohort`, which builds on this module's knee.
+    """
+    from pfdea.phantom_cohort import cohort as _cohort
+
+    return _cohort(seed=seed, ids=ids)
