@@ -288,7 +288,7 @@ def edge_stats(mesh: trimesh.Trimesh) -> dict:
     >>> round(s["min_mm"], 3), round(s["max_mm"], 3)
     (1.0, 1.414)
     """
-    lengths = _check_trimesh(mesh, "mesh").edges_unique_length
+    lengths = check_mesh(mesh, "mesh").edges_unique_length
     return {"mean_mm": float(lengths.mean()), "sd_mm": float(lengths.std()),
             "min_mm": float(lengths.min()), "max_mm": float(lengths.max())}
 
@@ -298,7 +298,15 @@ def _is_real(value) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
 
 
-def _check_trimesh(mesh, name: str) -> trimesh.Trimesh:
+def check_mesh(mesh, name: str = "mesh") -> trimesh.Trimesh:
+    """Return ``mesh`` if it is a usable Trimesh (faces, finite vertices); else raise InputError naming ``name``.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> check_mesh(trimesh.creation.box()).is_watertight
+    True
+    """
     if not isinstance(mesh, trimesh.Trimesh):
         raise InputError(f"{name}: expected a trimesh.Trimesh, got {type(mesh).__name__}")
     if len(mesh.faces) == 0:
@@ -351,7 +359,7 @@ def remesh(mesh: trimesh.Trimesh, edge_mm: float, iterations: int = 10, return_s
     """
     import time
 
-    mesh = _check_trimesh(mesh, "mesh")
+    mesh = check_mesh(mesh, "mesh")
     if not _is_real(edge_mm) or not np.isfinite(edge_mm) or edge_mm <= 0:
         raise InputError(f"edge_mm={edge_mm!r}: must be a positive finite number (mm)")
     if int(iterations) < 1:
@@ -547,7 +555,7 @@ def split_femoral_cartilage(mesh: trimesh.Trimesh, sheet: bool | None = None):
     >>> len(art.faces) == len(outer.faces) and len(sub.faces) == len(inner.faces)
     True
     """
-    mesh = _check_trimesh(mesh, "mesh")
+    mesh = check_mesh(mesh, "mesh")
     center, _ = fit_sphere(mesh.vertices)
     if _is_sheet(mesh, sheet):
         to_center = center - _incenters(mesh)
@@ -613,7 +621,7 @@ def split_patellar_cartilage(mesh: trimesh.Trimesh, axis, threshold: float = -0.
     >>> len(art.faces), len(sub.faces)   # bottom + 4 sides vs top
     (10, 2)
     """
-    mesh = _check_trimesh(mesh, "mesh")
+    mesh = check_mesh(mesh, "mesh")
     a = _unit_axis(axis)
     if not _is_real(threshold) or not np.isfinite(threshold) or not -1.0 < threshold < 1.0:
         raise InputError(f"threshold={threshold!r}: must be a number in (-1, 1)")
@@ -662,12 +670,12 @@ def orient_away_from(mesh: trimesh.Trimesh, body) -> trimesh.Trimesh:
     >>> bool((fixed.face_normals * fixed.triangles_center).sum(axis=1).min() > 0)
     True
     """
-    mesh = _check_trimesh(mesh, "mesh")
+    mesh = check_mesh(mesh, "mesh")
     centres = mesh.triangles_center
     if isinstance(body, trimesh.Trimesh):
         from pfdea.thickness import closest_point_on_surface
 
-        q, _, _ = closest_point_on_surface(_check_trimesh(body, "body"), centres)
+        q, _, _ = closest_point_on_surface(check_mesh(body, "body"), centres)
     else:
         pts = np.asarray(body, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) == 0 or not np.isfinite(pts).all():

@@ -24,6 +24,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from pfdea.errors import InputError
+from pfdea.mesh import check_mesh
 
 __all__ = [
     "ThicknessReport",
@@ -106,16 +107,6 @@ class ThicknessReport:
             "n_clamped_low": self.n_clamped_low, "n_clamped_high": self.n_clamped_high, "n_fallback": self.n_fallback,
             "fraction_normals_toward_bone": self.fraction_normals_toward_bone, "seconds": self.seconds,
         }
-
-
-def _check_mesh(mesh, name: str) -> trimesh.Trimesh:
-    if not isinstance(mesh, trimesh.Trimesh):
-        raise InputError(f"{name}: expected a trimesh.Trimesh, got {type(mesh).__name__}")
-    if len(mesh.faces) == 0:
-        raise InputError(f"{name}: mesh has no faces")
-    if not np.isfinite(mesh.vertices).all():
-        raise InputError(f"{name}: mesh has NaN or infinite vertex coordinates")
-    return mesh
 
 
 def _check_points(points, name: str) -> np.ndarray:
@@ -247,7 +238,7 @@ def closest_point_on_surface(mesh: trimesh.Trimesh, points, k: int = 4):
     >>> round(float(d[0]), 6)
     2.5
     """
-    mesh = _check_mesh(mesh, "mesh")
+    mesh = check_mesh(mesh, "mesh")
     points = _check_points(points, "points")
     ix = _triangle_index(mesh)
     soa, tree = ix["soa"], ix["tree"]
@@ -336,7 +327,7 @@ def first_ray_hit(mesh: trimesh.Trimesh, origins, directions, max_distance: floa
     >>> round(float(t[0]), 6)
     2.5
     """
-    mesh = _check_mesh(mesh, "mesh")
+    mesh = check_mesh(mesh, "mesh")
     origins = _check_points(origins, "origins")
     directions = _check_points(directions, "directions")
     if directions.shape != origins.shape:
@@ -447,8 +438,8 @@ def cartilage_thickness(
     True
     """
     t0 = time.perf_counter()
-    articular = _check_mesh(articular, "articular")
-    bone = _check_mesh(bone, "bone")
+    articular = check_mesh(articular, "articular")
+    bone = check_mesh(bone, "bone")
     if method not in ("nearest", "ray"):
         raise InputError(f"method={method!r}: use 'nearest' or 'ray'")
     if ray_miss not in ("nearest", "min"):
