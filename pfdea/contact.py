@@ -520,10 +520,13 @@ def _in_root_frame(points, vectors, body: Cartilage):
     return (points - t) @ R, vectors @ R
 
 
-def _ray_springs(patella: Cartilage, femur: Cartilage, max_depth: float):
+def _ray_springs(patella: Cartilage, femur: Cartilage, max_depth: float, max_normal_dot: float):
     origins, dirs = _in_root_frame(patella.centers, -patella.normals, femur)
     t, partner = _first_facing_hits(origins, dirs, -dirs, femur, max_depth)
     in_contact = np.isfinite(t) & (t > 0.0)
+    # n_p . n_f at the hit (n_p = -dirs in the femur's root frame): grazing hits are no springs.
+    normal_dot = -np.einsum("ij,ij->i", dirs, femur._root_normals[np.maximum(partner, 0)])
+    in_contact &= normal_dot < max_normal_dot
     depth = np.where(in_contact, t, 0.0)
     partner = np.where(in_contact, partner, -1)
     return depth, in_contact, partner
@@ -547,7 +550,7 @@ def _nearest_vertex_fallback(points, femur: Cartilage, max_depth: float):
     return np.where(found, faces[np.arange(len(points)), np.argmin(d, axis=1)], -1)
 
 
-def _seed_springs(patella: Cartilage, femur: Cartilage, max_depth: float):
+def _seed_springs(patella: Cartilage, femur: Cartilage, max_depth: float, max_normal_dot: float):
     """App. B.1.5 vectorised (see :func:`solve` for the steps and interpretations)."""
     ic_p, n_p = _in_root_frame(patella._root._incenters @ patella.T_pose[:3, :3].T + patella.T_pose[:3, 3],
                                patella.normals, femur)
@@ -591,7 +594,7 @@ def _seed_springs(patella: Cartilage, femur: Cartilage, max_depth: float):
     length = np.linalg.norm(spring, axis=1)
     unit_dot = np.einsum("ij,ij->i", n_p, spring) / np.where(length > 0, length, 1.0)
     normal_dot = np.einsum("ij,ij->i", n_p, n_f[np.maximum(partner, 0)])
-    overlap = paired & (unit_dot < SEED_THRESHOLD) & (normal_dot < SEED_THRESHOLD) & (length < max_depth)
+    overlap = paired & (unit_dot < SEED_THRESHOLD) & (normal_dot < max_normal_dot) & (length < max_depth)
 
     # 4) refineOverlap: fill holes / notches of the patch (faces with >= 2 of 3 edge neighbours in it).
     pairs, _ = patella._edge_topology()
@@ -610,7 +613,7 @@ def _seed_springs(patella: Cartilage, femur: Cartilage, max_depth: float):
 
 
 def solve(patella: Cartilage, femur: Cartilage, material: Material, method: str = "ray",
-          max_depth_mm: float = 10.0) -> ContactResult:
+          max_depth_mm: float = 10.0, max_normal_dot: float = SEED_THRESHOLD) -> ContactResult:
     """Contact springs, stress and totals of one pose (seed 4.1.1.3, App. B.1.5-B.1.6).
 
     Parameters
@@ -643,6 +646,12 @@ def solve(patella: Cartilage, femur: Cartilage, material: Material, method: str 
            faces (a filled face that is not behind the femur carries no load).
     max_depth_mm : float
         Deepest spring considered (mm): rays are cast this far; seed springs must be shorter.
+    max_normal_dot : float
+        A spring needs the two surfaces to face each other: ``n_p . n_f < max_normal_dot``
+        (default the seed's -0.7, B.1.5, about 46 degrees from anti-parallel), for both methods.
+        It keeps a ray that grazes a steep femoral wall or exits through the far side of the
+        femoral cartilage (rim faces of a split cartilage solid) from becoming a deep false
+        spring. Pass ``0.0`` to keep every facing hit.
 
     Returns
     -------
@@ -676,8 +685,11 @@ def solve(patella: Cartilage, femur: Cartilage, material: Material, method: str 
     if isinstance(max_depth_mm, bool) or not isinstance(max_depth_mm, (int, float, np.floating, np.integer)) \
             or not np.isfinite(max_depth_mm) or max_depth_mm <= 0:
         raise InputError(f"max_depth_mm={max_depth_mm!r}: must be a positive finite number of mm")
+    if isinstance(max_normal_dot, bool) or not isinstance(max_normal_dot, (int, float, np.floating, np.integer)) \
+            or not -1.0 <= max_normal_dot <= 0.0:
+        raise InputError(f"max_normal_dot={max_normal_dot!r}: must be a number in [-1, 0]")
     springs = _ray_springs if method == "ray" else _seed_springs
-    depth, in_contact, partner = springs(patella, femur, float(max_depth_mm))
+    depth, in_contact, partner = springs(patella, femur, float(max_depth_mm), float(max_normal_dot))
     h = np.where(partner >= 0, patella.thickness + femur.thickness[np.maximum(partner, 0)], 0.0)
     stress = np.where(in_contact, material.stress(depth, h), 0.0)
     over = in_contact & (depth >= h)

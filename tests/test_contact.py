@@ -253,3 +253,26 @@ def test_solve_rejects_bad_input(change, match):
     kwargs = {"patella": c, "femur": c, "material": Material(), **change}
     with pytest.raises(InputError, match=match):
         solve(**kwargs)
+
+
+@pytest.mark.parametrize("method", ["ray", "seed"])
+def test_grazing_surfaces_make_no_springs_unless_allowed(method):
+    # A patellar layer (normal +z) overlapping a femoral plane tilted 80 degrees from anti-parallel:
+    # n_p . n_f = -cos(80 deg) = -0.17 > -0.7, so the default threshold rejects every spring, while
+    # a flat femur (n_p . n_f = -1) at the same place is in contact. Independent of the ray tracer.
+    patella, flat_femur = bench.flat_on_flat(1.0)
+    tilt = trimesh.transformations.rotation_matrix(np.radians(80.0), [1, 0, 0],
+                                                   point=patella.centers.mean(axis=0) + [0, 0, 0.5])
+    steep = flat_femur.transformed(tilt)
+    normal_dot = patella.normals[0] @ steep.normals[0]
+    assert -0.7 < normal_dot < 0
+    assert solve(patella, flat_femur, Material(), method=method).in_contact.any()
+    assert not solve(patella, steep, Material(), method=method).in_contact.any()
+    if method == "ray":
+        assert solve(patella, steep, Material(), method=method, max_normal_dot=0.0).in_contact.any()
+
+
+def test_max_normal_dot_is_checked():
+    patella, femur = bench.flat_on_flat(1.0)
+    with pytest.raises(InputError, match="max_normal_dot"):
+        solve(patella, femur, Material(), max_normal_dot=0.5)
