@@ -30,6 +30,7 @@ report: phantom
 
 test-unit: phantom
 	$(VENV)/bin/pytest tests -q
+	$(VENV)/bin/pytest --doctest-modules pfdea -q
 
 test-notebooks: phantom
 	$(VENV)/bin/pytest $(NBVAL) notebooks -q

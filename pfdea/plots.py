@@ -148,20 +148,13 @@ def mesh3d_figure(mesh, values, title="", colorbar_title="", cmap="Viridis", cmi
 
 
 def show_interactive(fig):
-    """Display a plotly figure as self-contained HTML in the notebook (exported reports keep it).
+    """Display a plotly figure in the notebook as HTML (rotate it with the mouse).
 
-    When the notebook is executed by ``pfdea report`` (environment variable ``PFDEA_REPORT=1``) the
-    plotly.js library is embedded once per notebook, so the HTML report works offline; in the stored
-    notebooks it is linked instead, to keep them small. The output is volatile (random element ids):
-    notebooks mark such cells ``# NBVAL_IGNORE_OUTPUT``.
+    The stored notebooks link plotly.js instead of carrying it (they stay small);
+    :func:`pfdea.report.export_html` puts the library inline into the HTML reports, so those work
+    offline. The output is volatile (random element ids): notebooks mark such cells
+    ``# NBVAL_IGNORE_OUTPUT``.
     """
-    import os
-
     from IPython.display import HTML, display
 
-    if os.environ.get("PFDEA_REPORT") == "1":
-        include = not getattr(show_interactive, "_js_done", False)
-        show_interactive._js_done = True
-    else:
-        include = "cdn"
-    display(HTML(fig.to_html(include_plotlyjs=include, full_html=False)))
+    display(HTML(fig.to_html(include_plotlyjs="cdn", full_html=False)))

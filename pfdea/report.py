@@ -7,7 +7,7 @@ embedded, and ``reports/index.html`` links them all.
 from __future__ import annotations
 
 import html
-import os
+import re
 import time
 from pathlib import Path
 
@@ -47,26 +47,50 @@ def execute_notebook(path: str | Path, timeout_s: int = 900, inplace: bool = Fal
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(nb, timeout=timeout_s, kernel_name="python3",
                             resources={"metadata": {"path": str(path.parent)}})
-    previous = os.environ.get("PFDEA_REPORT")
-    os.environ["PFDEA_REPORT"] = "1"  # the kernel inherits it: interactive figures embed plotly.js
-    try:
-        client.execute()
-    finally:
-        if previous is None:
-            os.environ.pop("PFDEA_REPORT", None)
-        else:
-            os.environ["PFDEA_REPORT"] = previous
+    client.execute()
     if inplace:
         nbformat.write(nb, path)
     return nb
 
 
+_PLOTLY_CDN = re.compile(r'<script[^>]*src="https://cdn\.plot\.ly/[^"]*"[^>]*>\s*</script>')
+
+
+def inline_plotlyjs(body: str) -> str:
+    """Replace plotly.js links by the library itself (once), so interactive figures work offline.
+
+    Examples
+    --------
+    >>> page = '<script charset="utf-8" src="https://cdn.plot.ly/plotly-3.0.1.min.js"></script>'
+    >>> out = inline_plotlyjs(page + page)
+    >>> out.startswith('<script type="text/javascript">') and 'src="https://cdn.plot.ly' not in out
+    True
+    >>> len(out) == len(inline_plotlyjs(page))  # the library goes in once
+    True
+    """
+    if not _PLOTLY_CDN.search(body):
+        return body
+    from plotly.offline import get_plotlyjs
+
+    library = '<script type="text/javascript">' + get_plotlyjs() + "</script>"
+    first = [True]
+
+    def replace(_match):
+        if first[0]:
+            first[0] = False
+            return library
+        return ""
+
+    return _PLOTLY_CDN.sub(replace, body)
+
+
 def export_html(nb, out_path: str | Path) -> Path:
-    """Write an executed notebook as one self-contained HTML file (images embedded)."""
+    """Write an executed notebook as one self-contained HTML file (images and plotly.js inline)."""
     from nbconvert import HTMLExporter
 
     exporter = HTMLExporter(embed_images=True)
     body, _ = exporter.from_notebook_node(nb)
+    body = inline_plotlyjs(body)
     out_path = Path(out_path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(body, encoding="utf-8")
