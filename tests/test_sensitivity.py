@@ -20,12 +20,8 @@ POSITIONS = ["0_neutral", "15_ir5"]
 
 
 @pytest.fixture(scope="module")
-def raw(tmp_path_factory):
-    from pfdea.phantom import write_specimens
-
-    out = tmp_path_factory.mktemp("raw")
-    write_specimens(out, numbers=(1,), edge_mm=2.0)
-    return out
+def raw(phantom_raw_2mm):
+    return phantom_raw_2mm
 
 
 @pytest.fixture(scope="module")

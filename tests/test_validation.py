@@ -14,12 +14,8 @@ from pfdea.frames import rotation_angle_deg
 
 
 @pytest.fixture(scope="module")
-def raw(tmp_path_factory):
-    from pfdea.phantom import write_specimens
-
-    out = tmp_path_factory.mktemp("raw")
-    write_specimens(out, numbers=(1,), edge_mm=2.0)
-    return out
+def raw(phantom_raw_2mm):
+    return phantom_raw_2mm
 
 
 @pytest.fixture(scope="module")
