@@ -10,3 +10,17 @@ def phantom_raw_2mm(tmp_path_factory):
     out = tmp_path_factory.mktemp("raw_2mm")
     write_specimens(out, numbers=(1,), edge_mm=2.0)
     return out
+
+
+def random_rigid(rng, max_translation=50.0):
+    """A random rigid 4x4 transform (uniform rotation, translation within +/- max_translation mm).
+
+    Built with scipy's Rotation, independently of pfdea.frames, so tests can check frames with it.
+    """
+    import numpy as np
+    from scipy.spatial.transform import Rotation
+
+    T = np.eye(4)
+    T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
+    T[:3, 3] = rng.uniform(-max_translation, max_translation, 3)
+    return T

@@ -12,13 +12,9 @@ from scipy.spatial.transform import Rotation
 
 from pfdea import frames
 from pfdea.errors import InputError
+from conftest import random_rigid
 
 
-def random_rigid(rng, max_translation=50.0):
-    T = np.eye(4)
-    T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
-    T[:3, 3] = rng.uniform(-max_translation, max_translation, 3)
-    return T
 
 
 # ------------------------------------------------------------------------- transforms

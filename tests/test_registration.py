@@ -12,15 +12,11 @@ from scipy.spatial.transform import Rotation
 
 from pfdea import frames, registration
 from pfdea.errors import InputError
+from conftest import random_rigid
 from pfdea.bench_kinematics import load_real_patella, patella_case
 from pfdea.registration import Registration, icp, landmark_transform, match_mr_to_ct, surface_distances
 
 
-def random_rigid(rng, max_translation=50.0):
-    T = np.eye(4)
-    T[:3, :3] = Rotation.random(random_state=rng).as_matrix()
-    T[:3, 3] = rng.uniform(-max_translation, max_translation, 3)
-    return T
 
 
 def ellipsoid():
