@@ -38,6 +38,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from pfdea.errors import InputError
+from pfdea.raycast import RayIndex, first_hits
 
 __all__ = [
     "Cartilage",
@@ -61,9 +62,6 @@ SEED_CONE_DOT = -0.99
 SEED_THRESHOLD = -0.7
 #: Seed B.1.5: ``refineOverlap(..., 3)``, read here as three hole-filling passes.
 SEED_REFINE_PASSES = 3
-_BARY_EPS = 1e-9
-_RAY_PIECE_RADII = 3.0  # ray piece length in units of the femoral triangle radius
-_RAY_PIECES_PER_STEP = 4  # pieces tested per step of the march along the rays
 _LAWS = ("linear", "log")
 _METHODS = ("ray", "seed")
 
@@ -234,24 +232,9 @@ class Cartilage:
             cache[key] = build(root)
         return cache[key]
 
-    def _centroid_index(self):
-        """Root centroids grouped by triangle size: a list of (KD-tree, face indices, radius).
-
-        ``radius`` is the group's largest centroid-to-vertex distance. Typical faces (radius up
-        to twice the median) form the first group; the few larger ones (e.g. at a rim) a second,
-        so that they do not widen the candidate search of all the others.
-        """
-        def build(root):
-            tri = root._root_triangles
-            radii = np.linalg.norm(tri - root._root_centers[:, None, :], axis=2).max(axis=1)
-            small = radii <= 2.0 * np.median(radii)
-            groups = []
-            for members in (np.flatnonzero(small), np.flatnonzero(~small)):
-                if len(members):
-                    groups.append((cKDTree(root._root_centers[members]), members,
-                                   float(radii[members].max())))
-            return groups
-        return self._root_cache("centroid_index", build)
+    def _ray_index(self):
+        """:class:`pfdea.raycast.RayIndex` of the root surface (built once, shared by every pose)."""
+        return self._root_cache("ray_index", lambda root: RayIndex.build(root._root_triangles))
 
     def _incenter_tree(self):
         return self._root_cache("incenter_tree", lambda root: cKDTree(root._incenters))
@@ -454,97 +437,6 @@ def _ball_candidates(tree: cKDTree, points: np.ndarray, radius, k0: int = 16):
     return np.concatenate(rows_out), np.concatenate(idx_out)
 
 
-def _moller_trumbore(origins, directions, triangles):
-    """Row-wise two-sided ray-triangle distance ``t`` (inf on a miss or for ``t < 0``)."""
-    v0 = triangles[:, 0]
-    e1 = triangles[:, 1] - v0
-    e2 = triangles[:, 2] - v0
-    p = np.cross(directions, e2)
-    det = np.einsum("ij,ij->i", e1, p)
-    ok = np.abs(det) > 1e-14 * np.einsum("ij,ij->i", e1, e1)
-    inv = 1.0 / np.where(ok, det, 1.0)
-    s = origins - v0
-    u = np.einsum("ij,ij->i", s, p) * inv
-    q = np.cross(s, e1)
-    v = np.einsum("ij,ij->i", directions, q) * inv
-    t = np.einsum("ij,ij->i", e2, q) * inv
-    hit = ok & (u >= -_BARY_EPS) & (v >= -_BARY_EPS) & (u + v <= 1.0 + _BARY_EPS) & (t >= 0.0)
-    return np.where(hit, t, np.inf)
-
-
-def _first_facing_hits(origins, directions, facing_normals, femur: Cartilage, max_t: float):
-    """Nearest hit of each ray on a femoral face facing it (``facing . n_f < 0``), within ``max_t``.
-
-    Root-frame inputs.  Each ray segment ``[0, max_t]`` is cut into pieces of length about
-    ``3 R`` (R: the largest centroid-to-vertex distance of the typical femoral triangles);
-    pieces outside the femur's bounding box grown by the largest such distance are dropped.  A
-    triangle of size group g that a piece crosses has its centroid within ``s/2 + R_g`` of the
-    piece's midpoint, so a dual-tree range query per group (KD-tree of piece midpoints against
-    the cached KD-tree of that group's centroids) yields a complete candidate list; every
-    candidate is then tested exactly (Möller-Trumbore).  Pieces are visited a few at a time
-    from the ray origins outward and a ray stops once its nearest hit is final.  Exact.
-    """
-    groups = femur._centroid_index()
-    radius = groups[0][2]                       # typical triangles set the piece length
-    grown = max(g[2] for g in groups)           # the largest set the bounding box
-    n = len(origins)
-    best_t = np.full(n, np.inf)
-    best_f = np.full(n, -1, dtype=np.int64)
-    if n == 0:
-        return best_t, best_f
-    step = max(_RAY_PIECE_RADII * radius, 1e-9)
-    m = max(int(np.ceil(max_t / step)), 1)
-    step = max_t / m
-    # clip each segment to the femur's bounding box grown by R (slab test): pieces outside it
-    # cannot meet a triangle
-    lo = femur._root_centers.min(axis=0) - grown
-    hi = femur._root_centers.max(axis=0) + grown
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t1 = (lo - origins) / directions
-        t2 = (hi - origins) / directions
-    parallel = np.abs(directions) < 1e-15
-    inside = (origins >= lo) & (origins <= hi)
-    t_enter = np.where(parallel, np.where(inside, -np.inf, np.inf), np.minimum(t1, t2)).max(axis=1)
-    t_exit = np.where(parallel, np.where(inside, np.inf, -np.inf), np.maximum(t1, t2)).min(axis=1)
-    k = np.arange(m)
-    keep = ((k[None, :] + 1) * step >= t_enter[:, None]) & (k[None, :] * step <= t_exit[:, None])
-    # March along the rays a few pieces at a time: every hit with t <= (end of the pieces done) has
-    # been seen, so a ray whose best hit lies within that distance is final and leaves the march.
-    # Same answer as testing all pieces at once; much less work when the overlap is shallow.
-    active = np.ones(n, dtype=bool)
-    for k0 in range(0, m, _RAY_PIECES_PER_STEP):
-        k1 = min(k0 + _RAY_PIECES_PER_STEP, m)
-        ray_of, piece = np.nonzero(keep[:, k0:k1] & active[:, None])
-        if len(ray_of):
-            piece = piece + k0
-            mids = origins[ray_of] + directions[ray_of] * ((piece + 0.5) * step)[:, None]
-            pieces = cKDTree(mids, balanced_tree=False, compact_nodes=False)
-            rays, cand = [], []
-            for tree, members, group_radius in groups:
-                pairs = pieces.sparse_distance_matrix(tree, step / 2.0 + group_radius, output_type="ndarray")
-                rays.append(ray_of[pairs["i"]])
-                cand.append(members[pairs["j"]])
-            rays = np.concatenate(rays).astype(np.int64)
-            cand = np.concatenate(cand).astype(np.int64)
-            facing = np.einsum("ij,ij->i", facing_normals[rays], femur._root_normals[cand]) < 0.0
-            rays, cand = rays[facing], cand[facing]
-            t = _moller_trumbore(origins[rays], directions[rays], femur._root_triangles[cand])
-            ok = t <= max_t
-            rays, cand, t = rays[ok], cand[ok], t[ok]
-            if len(rays):
-                order = np.lexsort((cand, t, rays))   # nearest hit per ray; ties (shared edges) by face index
-                rays, cand, t = rays[order], cand[order], t[order]
-                first = np.r_[True, rays[1:] != rays[:-1]]
-                rays, cand, t = rays[first], cand[first], t[first]
-                better = (t < best_t[rays]) | ((t == best_t[rays]) & (cand < best_f[rays]))
-                best_t[rays[better]] = t[better]
-                best_f[rays[better]] = cand[better]
-        active &= ~(best_t <= k1 * step)
-        if not active.any():
-            break
-    return best_t, best_f
-
-
 def _in_root_frame(points, vectors, body: Cartilage):
     """Express common-frame points and vectors in ``body``'s unposed (root) frame."""
     R, t = body.T_pose[:3, :3], body.T_pose[:3, 3]
@@ -553,7 +445,7 @@ def _in_root_frame(points, vectors, body: Cartilage):
 
 def _ray_springs(patella: Cartilage, femur: Cartilage, max_depth: float, max_normal_dot: float):
     origins, dirs = _in_root_frame(patella.centers, -patella.normals, femur)
-    t, partner = _first_facing_hits(origins, dirs, -dirs, femur, max_depth)
+    t, partner = first_hits(femur._ray_index(), origins, dirs, max_depth, facing_normals=-dirs)
     in_contact = np.isfinite(t) & (t > 0.0)
     # n_p . n_f at the hit (n_p = -dirs in the femur's root frame): grazing hits are no springs.
     normal_dot = -np.einsum("ij,ij->i", dirs, femur._root_normals[np.maximum(partner, 0)])

@@ -25,6 +25,7 @@ from scipy.spatial import cKDTree
 
 from pfdea.errors import InputError
 from pfdea.mesh import check_mesh
+from pfdea.raycast import RayIndex, first_hits
 
 __all__ = [
     "ThicknessReport",
@@ -39,8 +40,6 @@ __all__ = [
 DEFAULT_MIN_MM = 0.5
 #: Default upper clamp (mm): no patellofemoral cartilage is thicker; equals contact's max_depth_mm.
 DEFAULT_MAX_MM = 10.0
-#: Barycentric slack of the ray-triangle test, so that rays through shared edges do not slip through.
-_BARY_EPS = 1e-9
 
 
 @dataclass(frozen=True)
@@ -267,37 +266,11 @@ def closest_point_on_surface(mesh: trimesh.Trimesh, points, k: int = 4):
     return closest, distance, cand[pick]
 
 
-def _ray_triangle_t(o, d, t):
-    """Möller-Trumbore, two-sided, row-wise on (3, m) origins / directions and (12, m) triangles.
-
-    Returns the distance along each ray to its triangle, ``inf`` on a miss.
-    """
-    e1x, e1y, e1z, e2x, e2y, e2z = t[3], t[4], t[5], t[6], t[7], t[8]
-    px = d[1] * e2z - d[2] * e2y
-    py = d[2] * e2x - d[0] * e2z
-    pz = d[0] * e2y - d[1] * e2x
-    det = e1x * px + e1y * py + e1z * pz
-    ok = np.abs(det) > 1e-14 * t[9]
-    inv = 1.0 / np.where(ok, det, 1.0)
-    sx, sy, sz = o[0] - t[0], o[1] - t[1], o[2] - t[2]
-    u = (sx * px + sy * py + sz * pz) * inv
-    qx = sy * e1z - sz * e1y
-    qy = sz * e1x - sx * e1z
-    qz = sx * e1y - sy * e1x
-    v = (d[0] * qx + d[1] * qy + d[2] * qz) * inv
-    dist = (e2x * qx + e2y * qy + e2z * qz) * inv
-    hit = ok & (u >= -_BARY_EPS) & (v >= -_BARY_EPS) & (u + v <= 1.0 + _BARY_EPS) & (dist >= 0.0)
-    return np.where(hit, dist, np.inf)
-
-
 def first_ray_hit(mesh: trimesh.Trimesh, origins, directions, max_distance: float, t_start=None):
     """Distance from each ray origin to the first triangle the ray meets, within ``max_distance``.
 
-    Exact and vectorised: each ray is walked in steps ``s`` of twice the largest triangle
-    centroid-to-vertex radius ``R``; at every step the triangles whose centroid lies within
-    ``s/2 + R`` of the step centre (a KD-tree ball, which therefore holds every triangle the ray
-    crosses in that step) and within ``R_T`` of the ray line are tested with Möller-Trumbore.  A
-    ray stops as soon as its best hit lies in the part already walked.  Triangles are two-sided.
+    Exact and vectorised (:func:`pfdea.raycast.first_hits`, the engine the contact solve uses too);
+    triangles are two-sided.
 
     Parameters
     ----------
@@ -340,38 +313,18 @@ def first_ray_hit(mesh: trimesh.Trimesh, origins, directions, max_distance: floa
         raise InputError(f"max_distance={max_distance!r}: must be a positive finite number")
     n = len(origins)
     start = np.zeros(n) if t_start is None else np.clip(np.asarray(t_start, dtype=np.float64).reshape(n), 0.0, None)
-    ix = _triangle_index(mesh)
-    soa, tree, radius, centroid = ix["soa"], ix["tree"], ix["radius"], ix["centroid"]
-    step = max(2.0 * ix["radius_max"], 1e-12)
-    search_r = (step / 2.0 + ix["radius_max"]) * (1 + 1e-9)
-    o_soa = np.ascontiguousarray(origins.T)
-    d_soa = np.ascontiguousarray(directions.T)
+    index = mesh._cache["pfdea_ray_index"]  # trimesh's cache: dropped when the mesh changes
+    if index is None:
+        index = RayIndex.build(mesh.triangles)
+        mesh._cache["pfdea_ray_index"] = index
     best_t = np.full(n, np.inf)
     best_tri = np.full(n, -1, dtype=np.int64)
-    active = np.flatnonzero(start <= max_distance)
-    j = 0
-    while len(active):
-        lo = start[active] + j * step  # this step covers [lo, lo + step]
-        centre = origins[active] + directions[active] * (lo + step / 2.0)[:, None]
-        local, cand = _ball_pairs(tree, centre, search_r)
-        rays = active[local]
-        rel = centroid[cand] - origins[rays]
-        along = np.einsum("ij,ij->i", rel, directions[rays])
-        off_axis_sq = np.einsum("ij,ij->i", rel, rel) - along**2
-        near = off_axis_sq <= (radius[cand] * (1 + 1e-9)) ** 2 + 1e-18
-        rays, cand = rays[near], cand[near]
-        if len(rays):
-            t = _ray_triangle_t(o_soa[:, rays], d_soa[:, rays], soa[:, cand])
-            t = np.where(t <= max_distance, t, np.inf)
-            pick = _reduce_min(rays, t, n)
-            has = np.flatnonzero(pick >= 0)
-            better = has[t[pick[has]] < best_t[has]]
-            best_t[better] = t[pick[better]]
-            best_tri[better] = cand[pick[better]]
-        walked = start[active] + (j + 1) * step
-        finished = (best_t[active] <= walked) | (walked >= max_distance)
-        active = active[~finished]
-        j += 1
+    todo = np.flatnonzero(start <= max_distance)
+    # march from the known lower bound: no triangle lies between the origin and it
+    t, tri = first_hits(index, origins[todo] + directions[todo] * start[todo, None], directions[todo],
+                        max_distance - start[todo])
+    best_t[todo] = t + start[todo]
+    best_tri[todo] = tri
     return best_t, best_tri
 
 
