@@ -13,9 +13,9 @@ import importlib
 __version__ = "0.1.0"
 
 _SUBMODULES = (
-    "bench", "cli", "contact", "datasets", "errors", "facets", "frames", "mesh", "model", "paths",
-    "phantom", "phantom_cohort", "plots", "provenance", "registration", "report", "sensor", "stats",
-    "study", "thickness",
+    "bench", "bench_kinematics", "cli", "contact", "datasets", "errors", "facets", "frames", "gait", "mesh",
+    "model", "paths", "phantom", "phantom_cohort", "plots", "provenance", "raycast", "registration",
+    "repeatability", "report", "sensitivity", "sensor", "stats", "study", "thickness", "validation",
 )
 
 __all__ = ["__version__", *_SUBMODULES]
