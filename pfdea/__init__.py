@@ -13,9 +13,11 @@ import importlib
 __version__ = "0.1.0"
 
 _SUBMODULES = (
-    "bench", "bench_kinematics", "cli", "contact", "datasets", "errors", "facets", "frames", "gait", "mesh",
-    "model", "paths", "phantom", "phantom_cohort", "plots", "provenance", "raycast", "registration",
-    "repeatability", "report", "sensitivity", "sensor", "stats", "study", "thickness", "validation",
+    # the toolkit (flat)
+    "contact", "datasets", "errors", "facets", "frames", "layout", "mesh", "model", "paths", "provenance",
+    "raycast", "registration", "sensor", "stats", "testing", "thickness",
+    # families: the study, the synthetic data, figures and reports, benchmarks; the command line
+    "aims", "synth", "viz", "bench", "cli",
 )
 
 __all__ = ["__version__", *_SUBMODULES]

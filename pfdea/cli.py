@@ -5,7 +5,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from .paths import RAW, REPORTS
+from pfdea.paths import PROCESSED, RAW, REPORTS
 
 
 def _cmd_phantom(args) -> int:
@@ -15,21 +15,21 @@ def _cmd_phantom(args) -> int:
         if args.skip_existing and (target / "subjects.csv").exists():
             print(f"{target} exists; skipped (delete it to regenerate)")
             return 0
-        from .phantom_cohort import write_cohort
+        from pfdea.synth.cohort import write_cohort
         write_cohort(out, seed=args.seed) if args.seed is not None else write_cohort(out)
     else:
         target = out / "specimens"
         if args.skip_existing and target.exists() and any(target.glob("*/specimen.json")):
             print(f"{target} exists; skipped (delete it to regenerate)")
             return 0
-        from .phantom import write_specimens
+        from pfdea.synth.specimens import write_specimens
         write_specimens(out, seed=args.seed) if args.seed is not None else write_specimens(out)
     print(f"wrote synthetic phantom data to {target}")
     return 0
 
 
 def _cmd_report(args) -> int:
-    from .report import build_reports
+    from pfdea.viz.report import build_reports
     written = build_reports(args.notebooks or None, out_dir=args.out, inplace=args.inplace)
     print("reports written:")
     for p in written:
@@ -38,13 +38,19 @@ def _cmd_report(args) -> int:
 
 
 def _cmd_run(args) -> int:
-    from . import study
-    study.run_all(raw=Path(args.raw))
+    from pfdea.aims import study
+    from pfdea.errors import InputError
+
+    try:
+        study.run_all(raw=Path(args.raw), out_dir=Path(args.out))
+    except InputError as err:
+        print(f"pfdea run: {err}", file=sys.stderr)
+        return 2
     return 0
 
 
 def _cmd_bench(args) -> int:
-    from . import bench
+    from pfdea import bench
     bench.main()
     return 0
 
@@ -57,6 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run the whole pipeline into data/processed (tidy CSV + provenance JSON)")
     p.add_argument("--raw", default=str(RAW), help="raw data folder (default: data/raw)")
+    p.add_argument("--out", default=str(PROCESSED), help="output folder (default: data/processed)")
     p.set_defaults(func=_cmd_run)
 
     p = sub.add_parser("report", help="execute the notebooks and write reports/*.html + index.html")

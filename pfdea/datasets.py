@@ -1,7 +1,8 @@
 """The dissertation's own tables as data, and the logic that compares recomputed statistics with them.
 
 Every numeric table of the Gustafson (2017) dissertation is transcribed, as printed, into a tidy CSV
-under ``data/raw/dissertation/`` (see the README there for pages and column meanings). Numbers are
+shipped as package data in ``pfdea/data/dissertation/`` (``data/raw/dissertation`` in the repository
+links there; see the README for pages and column meanings), so a regular ``pip install`` finds them. Numbers are
 stored with exactly the digits printed, so that :func:`printed_decimals` can recover the precision of
 each reported value and :func:`compare_reported` can judge a recomputation against the rounding of
 the published number.
@@ -20,11 +21,49 @@ from collections.abc import Mapping
 import numpy as np
 import pandas as pd
 
-from pfdea.errors import InputError
-from pfdea.paths import RAW
+from importlib import resources
+from pathlib import Path
 
-#: Folder holding the transcribed tables.
-DISSERTATION_DIR = RAW / "dissertation"
+from pfdea.errors import InputError
+
+
+def data_path(*parts: str) -> Path:
+    """Path of a file or folder shipped with pfdea as package data (``pfdea/data/...``).
+
+    Found through :mod:`importlib.resources`, so it works for an editable install, a wheel and a
+    source checkout alike.
+
+    Parameters
+    ----------
+    *parts : str
+        Path components below ``pfdea/data``, e.g. ``("dissertation", "table_4.1.csv")``.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    InputError
+        If nothing of that name is shipped.
+
+    Examples
+    --------
+    >>> from pfdea.datasets import data_path
+    >>> data_path("dissertation", "table_4.1.csv").name
+    'table_4.1.csv'
+    """
+    root = resources.files("pfdea") / "data"
+    target = root.joinpath(*parts)
+    path = Path(str(target))
+    if not path.exists():
+        raise InputError(f"pfdea data: {'/'.join(parts)} is not shipped with this installation "
+                         f"(looked in {root})")
+    return path
+
+
+#: Folder holding the transcribed tables (package data).
+DISSERTATION_DIR = data_path("dissertation")
 
 #: Table name -> CSV file name inside :data:`DISSERTATION_DIR`.
 TABLE_FILES = {
@@ -81,7 +120,7 @@ def _table_path(name: str):
     path = DISSERTATION_DIR / TABLE_FILES[key]
     if not path.exists():
         raise InputError(f"dissertation_table: {path} is missing (the transcribed tables belong in "
-                         f"data/raw/dissertation/)")
+                         f"pfdea/data/dissertation/)")
     return key, path
 
 

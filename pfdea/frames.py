@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pfdea import _checks
 from pfdea.errors import InputError
 
 __all__ = [
@@ -32,39 +33,8 @@ __all__ = [
 # --------------------------------------------------------------------------------------------
 # transforms
 # --------------------------------------------------------------------------------------------
-def _rigid_problem(T, tol: float) -> str | None:
-    """Return a description of why ``T`` is not a rigid 4x4 transform, or None when it is."""
-    T = np.asarray(T)
-    if T.shape != (4, 4):
-        return f"has shape {T.shape}, expected (4, 4)"
-    if not np.issubdtype(T.dtype, np.number):
-        return f"has non-numeric dtype {T.dtype}"
-    T = T.astype(float)
-    if not np.all(np.isfinite(T)):
-        return "contains NaN or inf"
-    last = T[3]
-    if np.max(np.abs(last - [0.0, 0.0, 0.0, 1.0])) > tol:
-        return f"last row is {np.array2string(last, precision=6)}, expected [0 0 0 1]"
-    R = T[:3, :3]
-    ortho = float(np.max(np.abs(R.T @ R - np.eye(3))))
-    det = float(np.linalg.det(R))
-    if det < 0:
-        return f"rotation part has det {det:.6f} < 0: a reflection, not a rotation"
-    if ortho > tol:
-        return (f"rotation part is not orthonormal: max |R^T R - I| = {ortho:.3g} "
-                f"(tolerance {tol:g}); det = {det:.6f} (scale or shear?)")
-    return None
-
-
 def is_rigid(T, tol: float = 1e-6) -> bool:
     """True when ``T`` is a 4x4 rigid transform: finite, orthonormal rotation, det +1, last row 0 0 0 1.
-
-    Parameters
-    ----------
-    T : array_like
-        Candidate transform.
-    tol : float
-        Tolerance on ``max |R^T R - I|`` and on the last row.
 
     Examples
     --------
@@ -72,74 +42,23 @@ def is_rigid(T, tol: float = 1e-6) -> bool:
     >>> is_rigid(np.eye(4)), is_rigid(np.diag([-1.0, 1, 1, 1])), is_rigid(np.eye(3))
     (True, False, False)
     """
-    try:
-        return _rigid_problem(T, tol) is None
-    except (TypeError, ValueError):
-        return False
+    return _checks.is_rigid(T, tol)
 
 
 def check_rigid(T, name: str = "T", tol: float = 1e-6) -> np.ndarray:
-    """Return ``T`` as a float (4, 4) array, or raise :class:`InputError` saying what is wrong.
-
-    Parameters
-    ----------
-    T : array_like
-        Candidate 4x4 homogeneous transform.
-    name : str
-        Name used in the error message (the argument or file it came from).
-    tol : float
-        Tolerance, as in :func:`is_rigid`.
-
-    Returns
-    -------
-    ndarray, shape (4, 4)
-
-    Raises
-    ------
-    InputError
-        For a wrong shape, NaN/inf, a non-orthonormal rotation (the message gives by how much),
-        a reflection (det -1) or a last row other than ``0 0 0 1``.
+    """Return ``T`` as a float (4, 4) array, or raise :class:`InputError` saying what is wrong
+    (wrong shape, NaN/inf, non-orthonormal rotation, reflection, last row other than 0 0 0 1).
 
     Examples
     --------
     >>> import numpy as np
-    >>> check_rigid(np.eye(4)).shape
-    (4, 4)
     >>> try:
     ...     check_rigid(np.diag([1.0, 1, -1, 1]), name="T_lab_ct")
     ... except ValueError as err:
     ...     print(err)
     T_lab_ct: rotation part has det -1.000000 < 0: a reflection, not a rotation
     """
-    try:
-        arr = np.asarray(T)
-        problem = _rigid_problem(arr, tol)
-    except (TypeError, ValueError) as err:
-        raise InputError(f"{name}: cannot be read as a 4x4 numeric array ({err})") from None
-    if problem is not None:
-        raise InputError(f"{name}: {problem}")
-    return arr.astype(float)
-
-
-def _check_rigid_stack(Ts, name: str, tol: float = 1e-6) -> np.ndarray:
-    """Vectorised rigidity check of a (4, 4) or (N, 4, 4) stack; returns an (N, 4, 4) float array."""
-    try:
-        arr = np.asarray(Ts, dtype=float)
-    except (TypeError, ValueError) as err:
-        raise InputError(f"{name}: cannot be read as numeric 4x4 transforms ({err})") from None
-    if arr.ndim == 2:
-        arr = arr[None]
-    if arr.ndim != 3 or arr.shape[1:] != (4, 4):
-        raise InputError(f"{name}: has shape {np.shape(Ts)}, expected (4, 4) or (N, 4, 4)")
-    R = arr[:, :3, :3]
-    ortho = np.max(np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3)), axis=(1, 2))
-    det = np.linalg.det(R)
-    last = np.max(np.abs(arr[:, 3] - [0.0, 0.0, 0.0, 1.0]), axis=1)
-    bad = ~np.isfinite(arr).all(axis=(1, 2)) | (ortho > tol) | (det < 0) | (last > tol)
-    if np.any(bad):
-        i = int(np.flatnonzero(bad)[0])
-        raise InputError(f"{name}[{i}] ({int(bad.sum())} of {len(arr)} bad): {_rigid_problem(arr[i], tol)}")
-    return arr
+    return _checks.rigid(T, name, tol)
 
 
 def invert(T) -> np.ndarray:
@@ -188,7 +107,7 @@ def apply(T, points) -> np.ndarray:
     array([1., 2., 8.])
     """
     T = check_rigid(T, "apply(T)")
-    p = _as_points(points, "apply(points)", min_points=0, allow_single=True)
+    p = _checks.points(points, "apply(points)", min_points=0, allow_single=True)
     out = p @ T[:3, :3].T + T[:3, 3]
     return out[0] if np.ndim(points) == 1 else out
 
@@ -301,7 +220,7 @@ def from_row_major(values16, name: str = "values16") -> np.ndarray:
         raise InputError(f"{name}: not numeric ({err})") from None
     if v.shape[-1:] != (16,) or v.ndim not in (1, 2):
         raise InputError(f"{name}: has shape {v.shape}, expected (16,) or (N, 16)")
-    Ts = _check_rigid_stack(v.reshape(-1, 4, 4), name)
+    Ts = _checks.rigid_stack(v.reshape(-1, 4, 4), name)
     return Ts[0] if v.ndim == 1 else Ts
 
 
@@ -322,23 +241,6 @@ def rotation_angle_deg(T) -> float:
 # --------------------------------------------------------------------------------------------
 # points, planes, registration blocks
 # --------------------------------------------------------------------------------------------
-def _as_points(points, name: str, min_points: int = 1, allow_single: bool = False) -> np.ndarray:
-    """Validate an (N, 3) finite float array (or a single (3,) point when allowed)."""
-    try:
-        p = np.asarray(points, dtype=float)
-    except (TypeError, ValueError) as err:
-        raise InputError(f"{name}: not a numeric (N, 3) array ({err})") from None
-    if allow_single and p.shape == (3,):
-        p = p[None]
-    if p.ndim != 2 or p.shape[1] != 3:
-        raise InputError(f"{name}: has shape {p.shape}, expected (N, 3)")
-    if not np.all(np.isfinite(p)):
-        raise InputError(f"{name}: contains NaN or inf")
-    if len(p) < min_points:
-        raise InputError(f"{name}: has {len(p)} points, needs at least {min_points}")
-    return p
-
-
 def fit_plane(points, return_rms: bool = False, name: str = "points"):
     """Least-squares plane through 3-D points (total least squares by SVD; seed Eq. 4.3-4.4).
 
@@ -373,7 +275,7 @@ def fit_plane(points, return_rms: bool = False, name: str = "points"):
     >>> np.round(n, 6), np.round(c, 6), round(rms, 9)
     (array([0., 0., 1.]), array([0.5, 0.5, 1. ]), 0.0)
     """
-    p = _as_points(points, name, min_points=3)
+    p = _checks.points(points, name, min_points=3)
     centroid = p.mean(axis=0)
     _, s, vt = np.linalg.svd(p - centroid, full_matrices=False)
     scale = max(s[0], 1e-300)
@@ -444,7 +346,7 @@ def block_frame(face_x_pts, face_y_pts, face_z_pts, return_rms: bool = False):
            [0., 0., 1., 0.],
            [0., 0., 0., 1.]])
     """
-    faces = [_as_points(p, f"block_frame({k})", min_points=3)
+    faces = [_checks.points(p, f"block_frame({k})", min_points=3)
              for p, k in zip((face_x_pts, face_y_pts, face_z_pts), ("face_x_pts", "face_y_pts", "face_z_pts"))]
     fits = [fit_plane(p, return_rms=True, name=f"block_frame(face_{a}_pts)") for p, a in zip(faces, "xyz")]
     normals = np.array([f[0] for f in fits])
@@ -526,8 +428,8 @@ def experimental_pose(T_mr_block, T_lab_block) -> np.ndarray:
     >>> np.allclose(experimental_pose(T_mr_block, T_lab_mr_true @ T_mr_block), T_lab_mr_true)
     True
     """
-    A = _check_rigid_stack(T_mr_block, "T_mr_block")
-    B = _check_rigid_stack(T_lab_block, "T_lab_block")
+    A = _checks.rigid_stack(T_mr_block, "T_mr_block")
+    B = _checks.rigid_stack(T_lab_block, "T_lab_block")
     _check_counts(len(A), len(B), "experimental_pose(): T_mr_block", "T_lab_block")
     out = B @ _invert_stack(A)
     single = np.ndim(T_mr_block) == 2 and np.ndim(T_lab_block) == 2
@@ -555,8 +457,8 @@ def relative_experimental_pose(T_mr_femur_block, T_lab_femur_block, T_mr_patella
     >>> np.allclose(T, move)
     True
     """
-    T_lab_mr_f = _check_rigid_stack(experimental_pose(T_mr_femur_block, T_lab_femur_block), "femur")
-    T_lab_mr_p = _check_rigid_stack(experimental_pose(T_mr_patella_block, T_lab_patella_block), "patella")
+    T_lab_mr_f = _checks.rigid_stack(experimental_pose(T_mr_femur_block, T_lab_femur_block), "femur")
+    T_lab_mr_p = _checks.rigid_stack(experimental_pose(T_mr_patella_block, T_lab_patella_block), "patella")
     out = _invert_stack(T_lab_mr_f) @ T_lab_mr_p
     single = all(np.ndim(t) == 2 for t in (T_mr_femur_block, T_lab_femur_block,
                                             T_mr_patella_block, T_lab_patella_block))
@@ -580,8 +482,8 @@ def chain(T_lab_ct, T_ct_mr) -> np.ndarray:
     >>> chain(frames, from_rt(np.eye(3), [1, 0, 0])).shape
     (3, 4, 4)
     """
-    A = _check_rigid_stack(T_lab_ct, "T_lab_ct")
-    B = _check_rigid_stack(T_ct_mr, "T_ct_mr")
+    A = _checks.rigid_stack(T_lab_ct, "T_lab_ct")
+    B = _checks.rigid_stack(T_ct_mr, "T_ct_mr")
     _check_counts(len(A), len(B), "chain(): T_lab_ct", "T_ct_mr")
     out = A @ B
     return out[0] if np.ndim(T_lab_ct) == 2 and np.ndim(T_ct_mr) == 2 else out
@@ -668,7 +570,7 @@ def anatomical_frame(body: str, landmarks: Mapping, side: str = "R") -> np.ndarr
     if missing:
         raise InputError(f"anatomical_frame: {body} landmarks are missing {missing} "
                          f"(has {sorted(landmarks)})")
-    p = {k: _as_points(landmarks[k], f"{body} landmark {k!r}", allow_single=True)[0]
+    p = {k: _checks.points(landmarks[k], f"{body} landmark {k!r}", allow_single=True)[0]
          for k in LANDMARK_KEYS[body]}
     if body == "patella":
         long_axis = p["superior"] - p["inferior"]

@@ -9,7 +9,6 @@ A specimen directory (``data/raw/specimens/<id>/``, the phantom writes the same)
 """
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -18,6 +17,7 @@ import pandas as pd
 import trimesh
 
 from pfdea.errors import InputError
+from pfdea.layout import read_points
 
 __all__ = ["Body", "JointModel", "load_position", "read_points", "block_frames", "posed_bodies",
            "MESH_FILES"]
@@ -85,7 +85,7 @@ class JointModel:
 
     Examples
     --------
-    >>> from pfdea.phantom import specimen
+    >>> from pfdea.synth.specimens import specimen
     >>> m = specimen(1, edge_mm=2.0)
     >>> sorted(set(m.patella.facet_labels.tolist()))
     ['lateral', 'medial']
@@ -101,6 +101,7 @@ class JointModel:
     experiments: dict = field(default_factory=dict)
     shape: object = None
     path: Path | None = None
+    film: object = None
 
     @property
     def landmarks(self) -> dict:
@@ -147,46 +148,37 @@ class JointModel:
         tibia = None
         if "tibia_bone" in meshes or "tibia" in lm:
             tibia = Body("tibia", meshes.get("tibia_bone"), landmarks=lm.get("tibia", {}))
+        film = None
+        if isinstance((info or {}).get("film"), dict):
+            from pfdea.layout import FilmPlacement
+            film = FilmPlacement.from_dict(info["film"], f"{name or 'JointModel'} specimen.json")
         return cls(femur=femur, patella=patella, side=side, tibia=tibia, name=name, info=dict(info or {}),
-                   meshes=dict(meshes))
+                   meshes=dict(meshes), film=film)
 
     @classmethod
     def from_directory(cls, path, edge_mm: float | None = None) -> "JointModel":
-        """Read a specimen directory (DESIGN data layout; users' own data work the same way).
+        """Read a specimen directory of the data layout (:func:`pfdea.layout.read_specimen`).
 
         Parameters
         ----------
         path : str or Path
-            The specimen folder (holding specimen.json and the STL files).
+            The specimen folder (holding specimen.json and the STL/PLY/OBJ files).
         edge_mm : float, optional
             Remesh the cartilage to this edge (pfdea.mesh.remesh) before splitting.
 
         Examples
         --------
-        >>> import tempfile
-        >>> from pfdea.phantom import write_specimens
-        >>> d = write_specimens(tempfile.mkdtemp(), numbers=(1,), edge_mm=2.0)[0]
-        >>> m = JointModel.from_directory(d)
+        >>> from pfdea.synth.example import example_specimen_dir
+        >>> m = JointModel.from_directory(example_specimen_dir())
         >>> m.name, m.side
         ('specimen_1', 'R')
         """
         from pfdea import mesh as pmesh
+        from pfdea.layout import read_specimen
 
-        folder = Path(path)
-        if not folder.is_dir():
-            raise InputError(f"{folder}: specimen directory does not exist")
-        info_path = folder / "specimen.json"
-        info = _read_json(info_path)
-        side = info.get("side")
-        if side not in ("R", "L"):
-            raise InputError(f"{info_path}: 'side' must be 'R' or 'L', got {side!r}")
+        spec = read_specimen(path)
         meshes = {}
-        for key in MESH_FILES + ("tibia_bone",):
-            f = folder / f"{key}.stl"
-            if not f.exists():
-                if key == "tibia_bone":
-                    continue
-                raise InputError(f"{f}: required mesh file is missing")
+        for key, f in spec.meshes.items():
             try:
                 m = pmesh.load(f)
             except InputError:
@@ -196,63 +188,18 @@ class JointModel:
             if edge_mm is not None and key.endswith("cartilage"):
                 m = pmesh.remesh(m, edge_mm)
             meshes[key] = m
-        lm = _read_json(folder / "landmarks.json")
-        model = cls.from_meshes(meshes, lm, side=side, name=info.get("id", folder.name), info=info)
-        model.path = folder
-        blocks = folder / "blocks_mr.csv"
-        if blocks.exists():
-            model.blocks_mr = read_points(blocks)
+        model = cls.from_meshes(meshes, spec.landmarks, side=spec.side, name=spec.name, info=spec.info)
+        model.path = spec.path
+        model.blocks_mr = spec.blocks_mr
         return model
 
-    def positions(self) -> list[Path]:
-        """Trial folders under ``positions/`` (sorted), when read from a directory."""
+    def trial_folders(self) -> list[tuple[str, int, Path]]:
+        """``(position, trial, folder)`` of every trial under ``positions/`` (:func:`pfdea.layout.trial_folders`)."""
+        from pfdea.layout import trial_folders
+
         if self.path is None:
             return []
-        return sorted(p for p in (self.path / "positions").glob("*/trial_*") if p.is_dir())
-
-
-def _read_json(path):
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: required file is missing")
-    try:
-        return json.loads(path.read_text())
-    except json.JSONDecodeError as err:
-        raise InputError(f"{path}: not valid JSON ({err})") from err
-
-
-def read_points(path) -> pd.DataFrame:
-    """Read a ``body,face,x,y,z`` point file (blocks_mr.csv or digitizer.csv).
-
-    Examples
-    --------
-    >>> import tempfile, os
-    >>> p = os.path.join(tempfile.mkdtemp(), "d.csv")
-    >>> _ = open(p, "w").write("body,face,x,y,z\\nfemur,x,0,1,2\\n")
-    >>> read_points(p).shape
-    (1, 5)
-    """
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: required file is missing")
-    try:
-        df = pd.read_csv(path)
-    except Exception as err:
-        raise InputError(f"{path}: cannot read CSV ({err})") from err
-    need = ["body", "face", "x", "y", "z"]
-    if list(df.columns[:5]) != need and not set(need) <= set(df.columns):
-        raise InputError(f"{path}: columns must be {need}, got {list(df.columns)}")
-    xyz = df[["x", "y", "z"]].apply(pd.to_numeric, errors="coerce")
-    if xyz.isna().any().any():
-        raise InputError(f"{path}: x, y, z must all be numbers ({int(xyz.isna().any(axis=1).sum())} bad rows)")
-    df = df[need].copy()
-    df[["x", "y", "z"]] = xyz.astype(float)
-    df["body"] = df["body"].astype(str)
-    df["face"] = df["face"].astype(str)
-    bad = sorted(set(df["face"]) - {"x", "y", "z"})
-    if bad:
-        raise InputError(f"{path}: face labels must be x, y or z, got {bad}")
-    return df
+        return trial_folders(self.path)
 
 
 def block_frames(points: pd.DataFrame, where: str = "points") -> dict:
@@ -261,7 +208,7 @@ def block_frames(points: pd.DataFrame, where: str = "points") -> dict:
     Examples
     --------
     >>> import numpy as np
-    >>> from pfdea.phantom import block_points
+    >>> from pfdea.synth.specimens import block_points
     >>> df = block_points(np.eye(4), 30, np.random.default_rng(0), 0.0); df.insert(0, "body", "femur")
     >>> np.allclose(block_frames(df)["femur"], np.eye(4))
     True
@@ -288,7 +235,7 @@ def posed_bodies(digitizer: pd.DataFrame, blocks_mr: pd.DataFrame, where: str = 
     Examples
     --------
     >>> import numpy as np
-    >>> from pfdea.phantom import block_points
+    >>> from pfdea.synth.specimens import block_points
     >>> rng = np.random.default_rng(0)
     >>> mr = block_points(np.eye(4), 30, rng, 0.0); mr.insert(0, "body", "femur")
     >>> T = np.eye(4); T[:3, 3] = [5, 0, 0]
@@ -312,30 +259,16 @@ def posed_bodies(digitizer: pd.DataFrame, blocks_mr: pd.DataFrame, where: str = 
 
 
 def load_position(path) -> dict:
-    """Read one position/trial folder: ``digitizer.csv`` and ``pressure.csv``.
-
-    Returns dict with ``position`` (folder name of the position), ``trial`` (int), ``digitizer``
-    (DataFrame), ``pressure`` (pfdea.sensor.SensorFrames, or None when there is no film file).
+    """Read one position/trial folder (:func:`pfdea.layout.read_trial_inputs`): ``position``,
+    ``trial``, ``digitizer`` and ``pressure``.
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> d = write_specimens(tempfile.mkdtemp(), numbers=(2,), edge_mm=2.0)[0]
-    >>> pos = load_position(d / "positions" / "15_ir5" / "trial_2")
+    >>> from pfdea.synth.example import example_specimen_dir
+    >>> pos = load_position(example_specimen_dir() / "positions" / "15_ir5" / "trial_2")
     >>> pos["position"], pos["trial"], pos["pressure"].pressure.shape
     ('15_ir5', 2, (1, 44, 44))
     """
-    from pfdea.sensor import read_iscan
+    from pfdea.layout import read_trial_inputs
 
-    folder = Path(path)
-    if not folder.is_dir():
-        raise InputError(f"{folder}: position/trial folder does not exist")
-    try:
-        trial = int(folder.name.split("_")[-1])
-    except ValueError:
-        raise InputError(f"{folder}: folder name must be trial_<k>") from None
-    film = folder / "pressure.csv"
-    return {"position": folder.parent.name, "trial": trial,
-            "digitizer": read_points(folder / "digitizer.csv"),
-            "pressure": read_iscan(film) if film.exists() else None}
+    return read_trial_inputs(path)

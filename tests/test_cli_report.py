@@ -7,7 +7,8 @@ import nbformat
 import pandas as pd
 import pytest
 
-from pfdea import cli, provenance, report
+from pfdea import cli, provenance
+from pfdea.viz import report
 from pfdea.errors import InputError
 
 

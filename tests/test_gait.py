@@ -1,4 +1,4 @@
-"""Tests of pfdea.gait (Aim 3): the MR->CT->lab chain against the phantom cohort's true poses,
+"""Tests of pfdea.aims.gait (Aim 3): the MR->CT->lab chain against the phantom cohort's true poses,
 loading-response time points, kinematics against the generator, tables and their statistics
 against independent computations (scipy, pingouin, the dissertation's own tables)."""
 from __future__ import annotations
@@ -11,7 +11,8 @@ import pingouin as pg
 import pytest
 from scipy import stats as sps
 
-from pfdea import frames, gait
+from pfdea import frames
+from pfdea.aims import gait
 from pfdea.datasets import dissertation_table
 from pfdea.errors import InputError
 
@@ -20,7 +21,7 @@ IDS = ("s03",)   # a left OA knee (mirrored geometry; one subject keeps the test
 
 @pytest.fixture(scope="module")
 def cohort(tmp_path_factory):
-    from pfdea.phantom_cohort import cohort as make_cohort, write_cohort
+    from pfdea.synth.cohort import cohort as make_cohort, write_cohort
 
     c = make_cohort(seed=0, ids=IDS)
     root = write_cohort(tmp_path_factory.mktemp("raw"), cohort_obj=c)

@@ -5,7 +5,7 @@ import shutil
 import numpy as np
 import pytest
 
-from pfdea import phantom as ph
+from pfdea.synth import specimens as ph
 from pfdea.errors import InputError
 from pfdea.frames import invert
 from pfdea.model import JointModel, load_position, posed_bodies, read_points
@@ -53,7 +53,7 @@ def test_specimen_2_thickness():
 def test_true_pose_recovered_from_digitizer(folder, model):
     info = json.loads((folder / "specimen.json").read_text())
     worst_t, worst_r = 0.0, 0.0
-    for trial in model.positions():
+    for _, _, trial in model.trial_folders():
         pos = load_position(trial)
         poses = posed_bodies(pos["digitizer"], model.blocks_mr)
         truth = info["true_poses"][f"{pos['position']}/trial_{pos['trial']}"]
@@ -127,5 +127,5 @@ def test_missing_and_bad_files(folder, tmp_path):
     csv.write_text("body,face,x,y,z\nfemur,x,1,oops,3\n")
     with pytest.raises(InputError, match="numbers"):
         read_points(csv)
-    with pytest.raises(InputError, match="does not exist"):
+    with pytest.raises(InputError, match="specimen folder not found"):
         JointModel.from_directory(tmp_path / "nowhere")

@@ -1,11 +1,11 @@
-"""Tests of pfdea.phantom: shapes, thickness targets (seed 4.1.2), poses, film, determinism."""
+"""Tests of pfdea.synth.specimens: shapes, thickness targets (seed 4.1.2), poses, film, determinism."""
 import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from pfdea import phantom as ph
+from pfdea.synth import specimens as ph
 from pfdea.errors import InputError
 
 

@@ -1,4 +1,4 @@
-"""Tests of pfdea.phantom_cohort: the synthetic gait cohort of Aim 3 (seed chapter 5, App. D)."""
+"""Tests of pfdea.synth.cohort: the synthetic gait cohort of Aim 3 (seed chapter 5, App. D)."""
 import json
 
 import numpy as np
@@ -6,8 +6,9 @@ import pandas as pd
 import pytest
 import trimesh
 
-from pfdea import frames, phantom
-from pfdea import phantom_cohort as pc
+from pfdea import frames
+from pfdea.synth import specimens as phantom
+from pfdea.synth import cohort as pc
 from pfdea.mesh import load
 
 IDS = ["s04", "s03"]          # a right-knee control and a left-knee OA subject

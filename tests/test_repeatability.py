@@ -1,4 +1,4 @@
-"""Tests of pfdea.repeatability (Aim 1, seed chapter 3).
+"""Tests of pfdea.aims.repeatability (Aim 1, seed chapter 3).
 
 Independent references: numpy SDs of a hand-made table, a one-way ANOVA ICC written out, the true
 poses a generated phantom was made with (specimen.json ``true_poses``), and the dissertation's own
@@ -12,7 +12,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-import pfdea.repeatability as rep
+import pfdea.aims.repeatability as rep
+from pfdea import layout
 from pfdea.datasets import dissertation_table
 from pfdea.errors import InputError
 
@@ -20,7 +21,7 @@ from pfdea.errors import InputError
 @pytest.fixture(scope="module")
 def specimen_dir(tmp_path_factory):
     """A small phantom specimen 1 (3 mm cartilage mesh: the experiments do not depend on it)."""
-    from pfdea.phantom import write_specimens
+    from pfdea.synth.specimens import write_specimens
 
     return write_specimens(tmp_path_factory.mktemp("raw"), numbers=(1,), edge_mm=3.0)[0]
 
@@ -202,7 +203,7 @@ def test_figures_draw(specimen_dir):
 
 def test_bad_inputs_raise(tmp_path):
     with pytest.raises(InputError, match="specimen.json"):
-        rep.read_specimen(tmp_path)
+        layout.read_specimen(tmp_path)
     with pytest.raises(InputError, match="missing columns"):
         rep.sd_layout(pd.DataFrame({"position": ["a"]}), ["joint"], "value", "sd")
     with pytest.raises(InputError):

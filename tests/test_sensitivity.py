@@ -1,4 +1,4 @@
-"""pfdea.sensitivity: Appendix C material sweeps, model variants and the kinematic Monte Carlo.
+"""pfdea.aims.sensitivity: Appendix C material sweeps, model variants and the kinematic Monte Carlo.
 
 Checked on a coarse (2 mm) phantom specimen written to a temporary folder, against independent
 references: the aggregate modulus written out by hand, a direct pfdea.contact.solve of the posed
@@ -11,7 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from pfdea import sensitivity as sens
+from pfdea.aims import sensitivity as sens
 from pfdea.contact import Material, solve
 from pfdea.errors import InputError
 from pfdea.frames import is_rigid
@@ -204,7 +204,7 @@ def test_run_writes_tables_with_provenance(raw, tmp_path):
 
 def test_table_c_layout_and_pearson(raw):
     from scipy import stats
-    from pfdea.validation import validation_table
+    from pfdea.aims.validation import validation_table
 
     positions = ["0_neutral", "15_ir5", "0_er5", "15_neutral"]
     t = sens.table_c(raw, specimens=(1,), positions=positions, progress=False)

@@ -1,4 +1,4 @@
-"""Tests of pfdea.validation: the shared "solve one position" step, the sensel-grid resampling and
+"""Tests of pfdea.aims.validation: the shared "solve one position" step, the sensel-grid resampling and
 the map metrics (Aim 2, seed chapter 4)."""
 import json
 
@@ -7,7 +7,7 @@ import pandas as pd
 import pytest
 import trimesh
 
-from pfdea import validation as v
+from pfdea.aims import validation as v
 from pfdea.contact import Cartilage, Material, solve
 from pfdea.errors import InputError
 from pfdea.frames import rotation_angle_deg
@@ -123,7 +123,7 @@ def test_phantom_film_geometry_overlaps_film(raw, model):
     folder = raw / "specimens" / "specimen_1" / "positions" / "15_ir5"
     res, _ = v.solve_position(model, folder, film=False)
     geom = v.film_geometry(model)
-    assert geom.source == "phantom"
+    assert geom.source == "specimen.json"
     grid = v.model_to_sensel_grid(res, model, geom)
     film = v.position_pose(model, folder)["pressure"].pressure[0]
     thr = 0.03
@@ -176,7 +176,7 @@ def test_convergence_change():
 
 
 def test_bad_inputs(tmp_path, model):
-    with pytest.raises(InputError, match="not a position"):
+    with pytest.raises(InputError, match="no trial_<k> folders"):
         v.resolve_trial(tmp_path)
     with pytest.raises(InputError, match="specimen folder not found"):
         v.validation_table(tmp_path, specimens=(1,), progress=False)

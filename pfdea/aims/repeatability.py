@@ -28,23 +28,24 @@ repeatability outcomes:
 """
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
+from pfdea.aims.tables import StudyTables, as_dataframes, merge_parameters
 from pfdea.errors import InputError
+from pfdea.layout import read_points, read_specimen, trial_folders
 from pfdea.paths import PROCESSED, RAW
 
 __all__ = [
     "REPEAT_POSITIONS", "TRANSLATIONS", "ROTATIONS", "CONTACT_MEASURES", "POSITION_LABELS",
-    "position_label", "read_specimen", "trial_folders", "trial_kinematics", "truth_kinematics",
+    "position_label", "trial_kinematics", "truth_kinematics",
     "truth_error_table", "truth_error_summary", "trial_facet_metrics", "translation_sd_table",
     "rotation_sd_table", "contact_sd_percent_table", "sd_layout", "wide_table",
     "compare_with_dissertation", "icc_table", "criteria_table", "flexion_facets", "pressure_maps",
     "plot_pressure_maps", "plot_facets_vs_flexion", "threshold_sensitivity", "trend_table",
-    "FILM_THRESHOLD_MPA", "side_by_side", "save_tables", "run",
+    "FILM_THRESHOLD_MPA", "side_by_side", "study_tables", "build", "DEFAULTS", "run",
 ]
 
 #: The four Aim 1 positions with three remounted trials (seed 3.1.2.3), in the tables' row order.
@@ -104,70 +105,14 @@ def position_label(position: str) -> str:
     return f"{flexion}, {_ALIGNMENT_WORDS[alignment]}"
 
 
-def _position_sort_key(position: str):
-    flexion, _, alignment = position.partition("_")
-    order = ["er5", "neutral", "ir5", "valgus5", "varus5"]
-    return (int(flexion), order.index(alignment) if alignment in order else len(order), alignment)
+def _specimen(specimen_dir):
+    """The specimen's small inputs (:func:`pfdea.layout.read_specimen`), with the MR cubes required."""
+    spec = read_specimen(specimen_dir, require_meshes=False)
+    if spec.blocks_mr is None:
+        raise InputError(f"{spec.path / 'blocks_mr.csv'}: required file is missing (the MR registration cubes)")
+    return spec
 
 
-def read_specimen(specimen_dir) -> dict:
-    """The small inputs of a specimen folder (no meshes): ``info`` (specimen.json), ``landmarks``
-    ({body: {name: (3,) MR point}}), ``blocks_mr`` (the cubes segmented in MR), ``side``, ``path``.
-
-    Examples
-    --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> d = write_specimens(tempfile.mkdtemp(), numbers=(1,), edge_mm=4.0)[0]   # doctest: +SKIP
-    >>> read_specimen(d)["side"]                                                 # doctest: +SKIP
-    'R'
-    """
-    from pfdea.model import read_points
-
-    folder = Path(specimen_dir)
-    if not (folder / "specimen.json").is_file():
-        raise InputError(f"{folder}: not a specimen folder (no specimen.json); write the synthetic "
-                         "one with `pfdea phantom`")
-    try:
-        info = json.loads((folder / "specimen.json").read_text())
-        raw_landmarks = json.loads((folder / "landmarks.json").read_text())
-    except FileNotFoundError as err:
-        raise InputError(f"{folder}: required file missing ({Path(err.filename).name})") from None
-    except json.JSONDecodeError as err:
-        raise InputError(f"{folder}: specimen.json or landmarks.json is not valid JSON ({err})") from None
-    side = info.get("side")
-    if side not in ("R", "L"):
-        raise InputError(f"{folder / 'specimen.json'}: 'side' must be 'R' or 'L', got {side!r}")
-    landmarks = {body: {k: np.asarray(v, float) for k, v in pts.items()} for body, pts in raw_landmarks.items()}
-    return {"info": info, "landmarks": landmarks, "blocks_mr": read_points(folder / "blocks_mr.csv"),
-            "side": side, "path": folder}
-
-
-def trial_folders(specimen_dir, positions=REPEAT_POSITIONS) -> list[tuple[str, int, Path]]:
-    """``(position, trial, folder)`` of every trial of the given positions (all positions when
-    ``positions`` is None), positions in the given order, trials ascending.
-
-    Examples
-    --------
-    >>> trial_folders("/nonexistent")   # doctest: +IGNORE_EXCEPTION_DETAIL
-    Traceback (most recent call last):
-    pfdea.errors.InputError: /nonexistent/positions: folder not found
-    """
-    root = Path(specimen_dir) / "positions"
-    if not root.is_dir():
-        raise InputError(f"{root}: folder not found")
-    if positions is None:
-        positions = sorted((p.name for p in root.iterdir() if p.is_dir()), key=_position_sort_key)
-    out = []
-    for pos in positions:
-        trials = sorted((int(t.name.split("_")[-1]), t) for t in (root / pos).glob("trial_*") if t.is_dir())
-        if not trials:
-            raise InputError(f"{root / pos}: no trial_<k> folders for position {pos!r}")
-        out += [(pos, k, t) for k, t in trials]
-    return out
-
-
-# -------------------------------------------------------------------------------- kinematics
 def _landmarks_in(T, landmarks: dict) -> dict:
     from pfdea.frames import apply
 
@@ -220,19 +165,19 @@ def trial_kinematics(specimen_dir, positions=REPEAT_POSITIONS) -> pd.DataFrame:
     >>> kin.groupby(["joint", "kind"]).component.nunique().tolist()  # doctest: +SKIP
     [3, 3, 3, 3]
     """
-    from pfdea.model import posed_bodies, read_points
+    from pfdea.model import posed_bodies
 
-    spec = read_specimen(specimen_dir)
+    spec = _specimen(specimen_dir)
     rows = []
     for pos, k, folder in trial_folders(specimen_dir, positions):
-        poses = posed_bodies(read_points(folder / "digitizer.csv"), spec["blocks_mr"],
+        poses = posed_bodies(read_points(folder / "digitizer.csv"), spec.blocks_mr,
                              where=str(folder / "digitizer.csv"))
         T_lab = {b: poses[f"T_lab_{b}"] for b in ("femur", "patella", "tibia") if f"T_lab_{b}" in poses}
         if "femur" not in T_lab or "patella" not in T_lab:
             raise InputError(f"{folder / 'digitizer.csv'}: needs the femur and patella cubes (has "
                              f"{sorted(T_lab)})")
-        for r in _joint_rows(T_lab, spec["landmarks"], spec["side"]):
-            rows.append({"specimen": spec["info"].get("id", Path(specimen_dir).name), "position": pos,
+        for r in _joint_rows(T_lab, spec.landmarks, spec.side):
+            rows.append({"specimen": spec.info.get("id", Path(specimen_dir).name), "position": pos,
                          "trial": k, **r})
     return pd.DataFrame(rows)
 
@@ -249,22 +194,22 @@ def truth_kinematics(specimen_dir, positions=REPEAT_POSITIONS) -> pd.DataFrame |
     """
     from pfdea.frames import from_row_major
 
-    spec = read_specimen(specimen_dir)
-    truth = spec["info"].get("true_poses")
+    spec = _specimen(specimen_dir)
+    truth = spec.info.get("true_poses")
     if not truth:
         return None
     rows = []
     for pos, k, _ in trial_folders(specimen_dir, positions):
         key = f"{pos}/trial_{k}"
         if key not in truth:
-            raise InputError(f"{spec['path'] / 'specimen.json'}: true_poses has no entry {key!r}")
+            raise InputError(f"{spec.path / 'specimen.json'}: true_poses has no entry {key!r}")
         T = {"femur": np.eye(4)}
         for body in ("patella", "tibia"):
             name = f"T_femur_{body}"
             if name in truth[key]:
                 T[body] = from_row_major(truth[key][name], name=f"true_poses[{key}].{name}")
-        for r in _joint_rows(T, spec["landmarks"], spec["side"]):
-            rows.append({"specimen": spec["info"].get("id", Path(specimen_dir).name), "position": pos,
+        for r in _joint_rows(T, spec.landmarks, spec.side):
+            rows.append({"specimen": spec.info.get("id", Path(specimen_dir).name), "position": pos,
                          "trial": k, **r})
     return pd.DataFrame(rows)
 
@@ -329,20 +274,20 @@ def trial_facet_metrics(specimen_dir, positions=REPEAT_POSITIONS, threshold_mpa:
     """
     from pfdea.sensor import facet_metrics, read_iscan
 
-    spec = read_specimen(specimen_dir)
-    fraction = spec["info"].get("medial_facet_width_fraction")
+    spec = _specimen(specimen_dir)
+    fraction = spec.info.get("medial_facet_width_fraction")
     if fraction is None:
-        raise InputError(f"{spec['path'] / 'specimen.json'}: needs 'medial_facet_width_fraction' "
+        raise InputError(f"{spec.path / 'specimen.json'}: needs 'medial_facet_width_fraction' "
                          "(caliper medial facet width / patellar width, seed 3.1.2.4)")
     tables = []
     for pos, k, folder in trial_folders(specimen_dir, positions):
         film = folder / "pressure.csv"
         if not film.is_file():
             raise InputError(f"{film}: pressure film export not found")
-        m = facet_metrics(read_iscan(film), fraction, side=spec["side"], threshold_mpa=threshold_mpa)
+        m = facet_metrics(read_iscan(film), fraction, side=spec.side, threshold_mpa=threshold_mpa)
         flexion, _, alignment = pos.partition("_")
         m.insert(0, "facet_order", range(len(m)))
-        tables.append(m.assign(specimen=spec["info"].get("id", Path(specimen_dir).name), position=pos,
+        tables.append(m.assign(specimen=spec.info.get("id", Path(specimen_dir).name), position=pos,
                                flexion_deg=int(flexion), alignment=alignment, trial=k))
     df = pd.concat(tables, ignore_index=True)
     front = ["specimen", "position", "flexion_deg", "alignment", "trial", "facet"]
@@ -731,7 +676,7 @@ def plot_pressure_maps(maps: dict, flexion: int = 15):
     """
     import matplotlib.pyplot as plt
 
-    from pfdea.plots import sensor_map
+    from pfdea.viz.plots import sensor_map
 
     frames = {k: (v.pressure[0], v.spacing_mm) if hasattr(v, "pressure") else (np.asarray(v, float), (1.27, 1.27))
               for k, v in maps.items()}
@@ -868,62 +813,62 @@ def trend_table(facets: pd.DataFrame) -> pd.DataFrame:
 
 
 # ------------------------------------------------------------------------------------- run
-def save_tables(tables: dict, specimen_dir, threshold_mpa: float = FILM_THRESHOLD_MPA, out_dir=PROCESSED) -> list:
-    """Save each table with provenance (:func:`pfdea.provenance.save_table`): parameters and the
-    hashes of the specimen's non-mesh inputs (specimen.json, landmarks.json, blocks_mr.csv,
-    positions/). Returns the CSV paths.
+DEFAULTS = {"specimen": "specimen_1", "threshold_mpa": FILM_THRESHOLD_MPA}
+
+
+def study_tables(tables: dict, specimen_dir, threshold_mpa: float = FILM_THRESHOLD_MPA) -> StudyTables:
+    """Aim 1's tables with their parameters and inputs (the specimen's non-mesh files: specimen.json,
+    landmarks.json, blocks_mr.csv, positions/); save them with :meth:`StudyTables.save`.
 
     Examples
     --------
-    >>> save_tables({"01_x": pd.DataFrame({"a": [1]})}, d, out_dir=tmp)   # doctest: +SKIP
+    >>> from pfdea.synth.example import example_specimen_dir
+    >>> st = study_tables({"01_x": pd.DataFrame({"a": [1]})}, example_specimen_dir())
+    >>> st.parameters["icc"], len(st.inputs)
+    ('ICC(1,1)', 4)
     """
-    from pfdea.provenance import save_table
-
     folder = Path(specimen_dir)
     params = {"specimen": folder.name, "positions": list(REPEAT_POSITIONS), "icc": "ICC(1,1)",
               "threshold_mpa": float(threshold_mpa)}
     inputs = [folder / "specimen.json", folder / "landmarks.json", folder / "blocks_mr.csv", folder / "positions"]
-    return [save_table(df, name, params, inputs, out_dir=out_dir) for name, df in tables.items()]
+    return StudyTables("01_repeatability", as_dataframes(tables), params, inputs)
 
 
-
-def run(raw_dir=RAW, out_dir=PROCESSED, specimen: str = "specimen_1",
-        threshold_mpa: float = FILM_THRESHOLD_MPA) -> dict:
-    """Every table of notebook 01 from the raw data, each saved with provenance
-    (:func:`pfdea.provenance.save_table`) as ``01_<name>`` in ``out_dir``.
+def build(raw_dir=RAW, params=None) -> StudyTables:
+    """Every table of notebook 01 from the raw data (Aim 1), as :class:`~pfdea.aims.tables.StudyTables`.
 
     Parameters
     ----------
     raw_dir : path
-        Holds ``specimens/<specimen>/`` (DESIGN data layout).
-    out_dir : path
-        Output folder (default data/processed).
-    specimen : str
-        The remounted specimen (the seed's Aim 1 used one knee).
-    threshold_mpa : float
-        Film noise threshold (see :data:`FILM_THRESHOLD_MPA`).
+        Holds ``specimens/<specimen>/`` (the data layout, :mod:`pfdea.layout`).
+    params : dict, optional
+        ``specimen`` (the remounted specimen; the seed's Aim 1 used one knee, default
+        ``"specimen_1"``), ``threshold_mpa`` (film noise threshold, :data:`FILM_THRESHOLD_MPA`).
 
     Returns
     -------
-    dict of str -> DataFrame
+    StudyTables
         ``01_kinematics_trials``, ``01_facets_trials``, ``01_table_3_1``, ``01_table_3_2``,
         ``01_table_3_3``, ``01_icc``, ``01_criteria``, ``01_compare_3_1``, ``01_compare_3_2``,
-        ``01_compare_3_3``, ``01_flexion_facets``, ``01_trends``, ``01_threshold_sensitivity``, and for a phantom ``01_truth_error`` and
-        ``01_truth_error_summary``.
+        ``01_compare_3_3``, ``01_flexion_facets``, ``01_trends``, ``01_threshold_sensitivity``, and
+        for a phantom ``01_truth_error`` and ``01_truth_error_summary``.
 
     Examples
     --------
-    >>> tables = run(raw, tmp_out)   # doctest: +SKIP
-    >>> "01_table_3_1" in tables     # doctest: +SKIP
-    True
+    >>> from pfdea.synth.example import example_raw_dir
+    >>> st = build(example_raw_dir())
+    >>> "01_table_3_1" in st, st.parameters["specimen"]
+    (True, 'specimen_1')
     """
     from tqdm.auto import tqdm
 
-    folder = Path(raw_dir) / "specimens" / specimen
+    p = merge_parameters(DEFAULTS, params, "repeatability.build")
+    threshold_mpa = p["threshold_mpa"]
+    folder = Path(raw_dir) / "specimens" / p["specimen"]
     if not folder.is_dir():
         raise InputError(f"{folder}: specimen folder not found; write the synthetic one with "
                          f"`pfdea phantom --out {raw_dir}`")
-    steps = ["kinematics", "film", "tables", "truth", "save"]
+    steps = ["kinematics", "film", "tables", "truth"]
     bar = tqdm(steps, desc="01 repeatability", disable=None)
     tables = {}
     kin = trial_kinematics(folder)
@@ -950,7 +895,12 @@ def run(raw_dir=RAW, out_dir=PROCESSED, specimen: str = "specimen_1",
         tables["01_truth_error"] = errors
         tables["01_truth_error_summary"] = truth_error_summary(errors)
     bar.update()
-    save_tables(tables, folder, threshold_mpa, out_dir)
-    bar.update()
     bar.close()
-    return tables
+    return study_tables(tables, folder, threshold_mpa)
+
+
+def run(raw_dir=RAW, out_dir=PROCESSED, **params) -> dict:
+    """:func:`build` then :meth:`StudyTables.save` to ``out_dir``; returns the tables by name."""
+    st = build(raw_dir, params)
+    st.save(out_dir)
+    return dict(st.tables)

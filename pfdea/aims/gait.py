@@ -26,8 +26,6 @@ functions.
 """
 from __future__ import annotations
 
-import json
-import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -36,7 +34,10 @@ import pandas as pd
 
 from pfdea import frames as _frames
 from pfdea import stats as _stats
+from pfdea.aims.tables import StudyTables, as_dataframes, merge_parameters
 from pfdea.errors import InputError
+from pfdea.layout import BODIES, GROUPS, read_dsx_trial, read_events, read_landmarks, read_subjects, read_truth, trial_number
+from pfdea.layout import cohort_dir as layout_cohort_dir
 from pfdea.paths import PROCESSED, RAW
 
 __all__ = [
@@ -49,7 +50,7 @@ __all__ = [
     "registration_table", "registration_summary", "registration_truth_errors",
     "average_trials", "outcome_table", "normality_table", "anova_table", "posthoc_table",
     "effect_size_table", "group_curves", "group_comparison", "demographics_table",
-    "clinical_table", "kinematics_summary", "cohort_tables", "dissertation_comparison", "save_tables",
+    "clinical_table", "kinematics_summary", "cohort_tables", "dissertation_comparison", "study_tables", "build", "DEFAULTS",
     "run",
     "plot_stress_grid", "plot_group_curves", "plot_kinematics",
 ]
@@ -57,8 +58,6 @@ __all__ = [
 #: Loading-response time points analysed (percent from heel contact to end of loading response).
 TIME_POINTS_PCT = (0, 25, 50, 75, 100)
 #: Group labels of ``subjects.csv`` (control first, as in the seed's tables).
-GROUPS = ("control", "oa")
-BODIES = ("femur", "patella")
 #: Spring material of chapter 5 (seed 5.1.2.6: "E = 2 MPa, v = 0.45"), linear law.
 CHAPTER5_MATERIAL = {"E": 2.0, "nu": 0.45, "law": "linear"}
 #: ICP settings tuned on the phantom cohort (22 bones): 5000 samples / 50 iterations give the
@@ -86,174 +85,13 @@ CLINICAL_MEASURES = (("womac_total", "score"), ("womac_physical_function", "scor
 #: Patellofemoral kinematics summarised per group (keys of :func:`pfdea.frames.joint_angles`).
 KINEMATIC_MEASURES = ("flexion_deg", "tilt_deg", "spin_deg", "shift_mm")
 _MR_MESHES = ("femur_bone", "femur_cartilage", "patella_bone", "patella_cartilage")
-_MATRIX_COLUMNS = [f"t{i}{j}" for i in range(4) for j in range(4)]
 
 
 # --------------------------------------------------------------------------------------- reading
-def _read_json(path: Path) -> dict:
-    if not path.exists():
-        raise InputError(f"{path}: file not found")
-    try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except json.JSONDecodeError as err:
-        raise InputError(f"{path}: not valid JSON ({err})") from None
-
-
-def _cohort_dir(raw_dir) -> Path:
-    raw_dir = Path(raw_dir)
-    folder = raw_dir / "cohort" if (raw_dir / "cohort" / "subjects.csv").exists() else raw_dir
-    if not (folder / "subjects.csv").exists():
-        raise InputError(f"{raw_dir}: no cohort/subjects.csv (nor subjects.csv) here; write the "
-                         f"synthetic cohort with `pfdea phantom --cohort --out {raw_dir}`")
-    return folder
-
-
-def read_subjects(cohort_dir) -> pd.DataFrame:
-    """The cohort's ``subjects.csv`` (id, group, side, demographics, clinical scores), checked.
-
-    Parameters
-    ----------
-    cohort_dir : str or Path
-        The ``cohort`` folder (or the raw folder holding it).
-
-    Returns
-    -------
-    pandas.DataFrame
-        One row per subject; ``id`` as text.
-
-    Raises
-    ------
-    InputError
-        Missing file or columns, duplicate ids, a group other than ``control``/``oa``, a side
-        other than ``R``/``L``, or a group with fewer than 2 subjects.
-
-    Examples
-    --------
-    >>> import tempfile
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04", "s07", "s03", "s06"])
-    >>> read_subjects(d)[["id", "group"]].values.tolist()
-    [['s04', 'control'], ['s07', 'control'], ['s03', 'oa'], ['s06', 'oa']]
-    """
-    path = _cohort_dir(cohort_dir) / "subjects.csv"
-    table = pd.read_csv(path, dtype={"id": str})
-    missing = [c for c in ("id", "group", "side") if c not in table.columns]
-    if missing:
-        raise InputError(f"{path}: missing columns {missing}")
-    if table.id.duplicated().any():
-        raise InputError(f"{path}: duplicate subject ids {sorted(table.id[table.id.duplicated()])}")
-    bad = sorted(set(table.group) - set(GROUPS))
-    if bad:
-        raise InputError(f"{path}: unknown groups {bad}; use {list(GROUPS)}")
-    bad = sorted(set(table.side) - {"R", "L"})
-    if bad:
-        raise InputError(f"{path}: unknown sides {bad}; use 'R' or 'L'")
-    sizes = table.group.value_counts()
-    if any(sizes.get(g, 0) < 2 for g in GROUPS):
-        raise InputError(f"{path}: each group needs at least 2 subjects, got {sizes.to_dict()}")
-    return table
-
-
-def read_trial(path) -> dict:
-    """One DSX trial file (``frame,time_s,body,t00..t33``; ``T_lab_ct`` per body and frame).
-
-    Returns
-    -------
-    dict
-        ``frame`` (n,) int, ``time_s`` (n,), ``T_lab_ct`` {body: (n, 4, 4)} for femur and patella.
-
-    Raises
-    ------
-    InputError
-        Missing columns, a body other than femur/patella, a frame without both bodies, or a
-        non-rigid transform (the message names the file).
-
-    Examples
-    --------
-    >>> import tempfile
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04"])
-    >>> trial = read_trial(d / "s04" / "dsx" / "trial_1.csv")
-    >>> trial["T_lab_ct"]["patella"].shape == (len(trial["frame"]), 4, 4)
-    True
-    """
-    path = Path(path)
-    if not path.exists():
-        raise InputError(f"{path}: trial file not found")
-    df = pd.read_csv(path)
-    missing = [c for c in ["frame", "body"] + _MATRIX_COLUMNS if c not in df.columns]
-    if missing:
-        raise InputError(f"{path}: missing columns {missing}")
-    bad = sorted(set(df.body) - set(BODIES))
-    if bad:
-        raise InputError(f"{path}: unknown bodies {bad}; expected {list(BODIES)}")
-    df = df.sort_values(["body", "frame"], kind="stable")
-    frames_by_body = {b: df.loc[df.body == b, "frame"].to_numpy() for b in BODIES}
-    if not np.array_equal(frames_by_body["femur"], frames_by_body["patella"]) or len(frames_by_body["femur"]) == 0:
-        raise InputError(f"{path}: every frame needs one femur and one patella row")
-    if len(np.unique(frames_by_body["femur"])) != len(frames_by_body["femur"]):
-        raise InputError(f"{path}: duplicate frames")
-    out = {"frame": frames_by_body["femur"].astype(int), "T_lab_ct": {}}
-    time = df.loc[df.body == "femur", "time_s"].to_numpy(float) if "time_s" in df else None
-    out["time_s"] = time
-    for body in BODIES:
-        T = df.loc[df.body == body, _MATRIX_COLUMNS].to_numpy(float).reshape(-1, 4, 4)
-        bad = [i for i in range(len(T)) if not _frames.is_rigid(T[i], tol=1e-5)]
-        if bad:
-            raise InputError(f"{path}: {body} transform of frame {out['frame'][bad[0]]} is not rigid "
-                             f"({len(bad)} frames)")
-        out["T_lab_ct"][body] = T
-    return out
-
-
-def read_events(path) -> dict:
-    """``dsx/events.json``: trial name -> (heel contact frame, end of loading response frame).
-
-    Examples
-    --------
-    >>> import tempfile
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04"])
-    >>> sorted(read_events(d / "s04" / "dsx" / "events.json"))
-    ['trial_1', 'trial_2', 'trial_3']
-    """
-    path = Path(path)
-    raw = _read_json(path)
-    trials = raw.get("trials")
-    if not isinstance(trials, dict) or not trials:
-        raise InputError(f"{path}: expected a 'trials' mapping of trial name -> events")
-    out = {}
-    for name, ev in trials.items():
-        try:
-            hc, end = int(ev["heel_contact"]), int(ev["end_loading_response"])
-        except (KeyError, TypeError, ValueError):
-            raise InputError(f"{path}: trial {name!r} needs integer 'heel_contact' and "
-                             "'end_loading_response' frames") from None
-        if end <= hc:
-            raise InputError(f"{path}: trial {name!r} ends its loading response (frame {end}) "
-                             f"before or at heel contact (frame {hc})")
-        out[name] = (hc, end)
-    return out
-
-
-def read_phantom_truth(cohort_dir) -> dict | None:
-    """The generator's true ``T_ct_mr`` per subject and bone from ``phantom.json``, or ``None``
-    for a cohort without one (real data).
-
-    Examples
-    --------
-    >>> import tempfile
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04"])
-    >>> read_phantom_truth(d)["s04"]["patella"].shape
-    (4, 4)
-    """
-    path = Path(cohort_dir) / "phantom.json"
-    if not path.exists():
-        return None
-    truth = _read_json(path).get("truth", {})
-    return {sid: {b: np.asarray(v["T_ct_mr"][b], float).reshape(4, 4) for b in BODIES}
-            for sid, v in truth.items() if "T_ct_mr" in v}
+# The cohort's files are read by pfdea.layout (the one owner of the data layout); the names are
+# re-exported here because the notebooks and users' scripts know them as pfdea.aims.gait.*.
+read_trial = read_dsx_trial
+read_phantom_truth = read_truth
 
 
 def loading_response_frames(heel_contact: int, end_loading_response: int,
@@ -308,26 +146,6 @@ class CohortSubject:
     path: Path | None = None
 
 
-def _landmarks(path: Path) -> dict:
-    raw = _read_json(path)
-    out = {}
-    for body in BODIES:
-        if body not in raw or not isinstance(raw[body], dict):
-            raise InputError(f"{path}: missing the {body} landmarks")
-        out[body] = {}
-        for name, value in raw[body].items():
-            p = np.asarray(value, dtype=float)
-            if p.shape != (3,) or not np.isfinite(p).all():
-                raise InputError(f"{path}: landmark {body}.{name} must be three finite numbers")
-            out[body][name] = p
-    return out
-
-
-def _trial_number(name: str) -> int:
-    m = re.fullmatch(r"trial_(\d+)", name)
-    return int(m.group(1)) if m else -1
-
-
 def load_subject(cohort_dir, subject_id: str, group: str, side: str) -> CohortSubject:
     """Read one subject's MR model, CT bones, landmarks, DSX trials and events.
 
@@ -340,9 +158,8 @@ def load_subject(cohort_dir, subject_id: str, group: str, side: str) -> CohortSu
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04"])
+    >>> from pfdea.synth.example import example_cohort_dir
+    >>> d = example_cohort_dir()
     >>> s = load_subject(d, "s04", "control", "R")
     >>> sorted(s.trials), sorted(s.model.patella.facet_labels.tolist())[0]
     (['trial_1', 'trial_2', 'trial_3'], 'lateral')
@@ -350,7 +167,7 @@ def load_subject(cohort_dir, subject_id: str, group: str, side: str) -> CohortSu
     from pfdea import mesh as pmesh
     from pfdea.model import JointModel
 
-    folder = _cohort_dir(cohort_dir) / subject_id
+    folder = layout_cohort_dir(cohort_dir) / subject_id
     if not folder.is_dir():
         raise InputError(f"{folder}: subject folder not found")
     mr = {}
@@ -365,11 +182,11 @@ def load_subject(cohort_dir, subject_id: str, group: str, side: str) -> CohortSu
         if not f.exists():
             raise InputError(f"{f}: CT mesh missing")
         ct[f"{body}_bone"] = pmesh.load(f)
-    lm_mr, lm_ct = _landmarks(folder / "landmarks_mr.json"), _landmarks(folder / "landmarks_ct.json")
+    lm_mr, lm_ct = read_landmarks(folder / "landmarks_mr.json"), read_landmarks(folder / "landmarks_ct.json")
     model = JointModel.from_meshes(mr, lm_mr, side=side, name=subject_id)
     events = read_events(folder / "dsx" / "events.json")
     trials = {}
-    for name in sorted(events, key=_trial_number):
+    for name in sorted(events, key=trial_number):
         trial = read_trial(folder / "dsx" / f"{name}.csv")
         hc, end = events[name]
         if hc < trial["frame"].min() or end > trial["frame"].max():
@@ -389,9 +206,8 @@ def registration_landmarks(subject: CohortSubject, body: str) -> tuple[dict, dic
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04"])
+    >>> from pfdea.synth.example import example_cohort_dir
+    >>> d = example_cohort_dir()
     >>> s = load_subject(d, "s04", "control", "R")
     >>> [len(registration_landmarks(s, b)[0]) for b in ("femur", "patella")]
     [7, 6]
@@ -415,9 +231,8 @@ def match_subject(subject: CohortSubject, **icp_options) -> dict:
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04"])
+    >>> from pfdea.synth.example import example_cohort_dir
+    >>> d = example_cohort_dir()
     >>> regs = match_subject(load_subject(d, "s04", "control", "R"))
     >>> all(r.mean_error_mm < 1.5 for r in regs.values())
     True
@@ -462,8 +277,8 @@ def lab_poses(subject: CohortSubject, T_ct_mr: dict, percents=TIME_POINTS_PCT) -
     Examples
     --------
     >>> import tempfile, numpy as np
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> from pfdea.gait import read_phantom_truth
+    >>> from pfdea.synth.cohort import write_cohort
+    >>> from pfdea.aims.gait import read_phantom_truth
     >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04"])
     >>> s = load_subject(d, "s04", "control", "R")
     >>> poses = lab_poses(s, read_phantom_truth(d)["s04"])
@@ -507,9 +322,8 @@ def subject_contact(subject: CohortSubject, poses: list[dict], material=None, me
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04"])
+    >>> from pfdea.synth.example import example_cohort_dir
+    >>> d = example_cohort_dir()
     >>> s = load_subject(d, "s04", "control", "R")
     >>> facets, maps = subject_contact(s, lab_poses(s, read_phantom_truth(d)["s04"], percents=[50]))
     >>> sorted(maps), facets.facet.tolist()[:3]
@@ -552,9 +366,8 @@ def subject_kinematics(subject: CohortSubject, poses: list[dict]) -> pd.DataFram
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04"])
+    >>> from pfdea.synth.example import example_cohort_dir
+    >>> d = example_cohort_dir()
     >>> s = load_subject(d, "s04", "control", "R")
     >>> kin = subject_kinematics(s, lab_poses(s, read_phantom_truth(d)["s04"]))
     >>> gained = kin[kin.time_pct == 100].flexion_deg.to_numpy() - kin[kin.time_pct == 0].flexion_deg.to_numpy()
@@ -634,9 +447,8 @@ def analyze_cohort(raw_dir=RAW, ids=None, icp_options=None, material=None, metho
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04", "s07", "s03", "s06"])
+    >>> from pfdea.synth.example import example_cohort_dir
+    >>> d = example_cohort_dir()
     >>> a = analyze_cohort(d, percents=[0, 100], progress=False)
     >>> len(a.facets), sorted(a.registrations)
     (72, ['s03', 's04', 's06', 's07'])
@@ -645,7 +457,7 @@ def analyze_cohort(raw_dir=RAW, ids=None, icp_options=None, material=None, metho
 
     from pfdea.contact import Material
 
-    cohort_dir = _cohort_dir(raw_dir)
+    cohort_dir = layout_cohort_dir(raw_dir)
     subjects = read_subjects(cohort_dir)
     if ids is not None:
         unknown = sorted(set(ids) - set(subjects.id))
@@ -1062,30 +874,48 @@ def dissertation_comparison(tables: dict[str, pd.DataFrame]) -> dict[str, pd.Dat
     return {"D.1": d1, "5.1": t51, "5.4": t54, "anova": t_anova}
 
 
-def save_tables(tables: dict, analysis: CohortAnalysis, out_dir=PROCESSED) -> dict[str, Path]:
-    """Save each table with :func:`pfdea.provenance.save_table` (parameters and input hashes)."""
-    from pfdea.provenance import save_table
-
-    inputs = [analysis.cohort_dir] if analysis.cohort_dir is not None else []
-    return {name: save_table(df, name, analysis.parameters, inputs, out_dir) for name, df in tables.items()}
-
-
-def run(raw_dir=RAW, out_dir=PROCESSED) -> dict[str, pd.DataFrame]:
-    """Aim 3 end to end: analyse the cohort in ``raw_dir/cohort`` and save every ``04_*`` table.
+def study_tables(tables: dict, analysis: CohortAnalysis) -> StudyTables:
+    """Aim 3's tables with the analysis' parameters and the cohort folder as input; save them with
+    :meth:`StudyTables.save`.
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom_cohort import write_cohort
-    >>> raw = tempfile.mkdtemp()
-    >>> _ = write_cohort(raw, ids=["s04", "s07", "s03", "s06"])
-    >>> sorted(run(raw, tempfile.mkdtemp()))[:2]
+    >>> import types, pandas as pd
+    >>> analysis = types.SimpleNamespace(cohort_dir=None, parameters={"method": "ray"})
+    >>> st = study_tables({"04_demo": pd.DataFrame({"a": [1]})}, analysis)
+    >>> st.name
+    '04_cohort_gait'
+    """
+    inputs = [analysis.cohort_dir] if analysis.cohort_dir is not None else []
+    return StudyTables("04_cohort_gait", as_dataframes(tables), dict(analysis.parameters), inputs)
+
+
+#: Parameters of :func:`build` (the keywords of :func:`analyze_cohort`).
+DEFAULTS = {"ids": None, "icp_options": None, "method": "ray", "percents": list(TIME_POINTS_PCT)}
+
+
+def build(raw_dir=RAW, params=None) -> StudyTables:
+    """Aim 3 end to end: analyse the cohort in ``raw_dir/cohort`` (:func:`analyze_cohort`) and return
+    every ``04_*`` table as :class:`~pfdea.aims.tables.StudyTables`.
+
+    Examples
+    --------
+    >>> from pfdea.synth.example import example_cohort_dir
+    >>> st = build(example_cohort_dir().parent, {"percents": [50]})
+    >>> sorted(st)[:2]
     ['04_anova', '04_clinical']
     """
-    analysis = analyze_cohort(raw_dir)
-    tables = cohort_tables(analysis)
-    save_tables(tables, analysis, out_dir)
-    return tables
+    p = merge_parameters(DEFAULTS, params, "gait.build")
+    analysis = analyze_cohort(raw_dir, ids=p["ids"], icp_options=p["icp_options"], method=p["method"],
+                              percents=tuple(p["percents"]))
+    return study_tables(cohort_tables(analysis), analysis)
+
+
+def run(raw_dir=RAW, out_dir=PROCESSED, **params) -> dict[str, pd.DataFrame]:
+    """:func:`build` then :meth:`StudyTables.save` to ``out_dir``; returns the tables by name."""
+    st = build(raw_dir, params)
+    st.save(out_dir)
+    return dict(st.tables)
 
 
 # ---------------------------------------------------------------------------------------- figures
@@ -1106,7 +936,7 @@ def plot_stress_grid(analysis: CohortAnalysis, ids=None, vmax: float | None = No
     """
     import matplotlib.pyplot as plt
 
-    from pfdea.plots import face_map
+    from pfdea.viz.plots import face_map
 
     ids = list(analysis.subjects.sort_values("group", key=lambda s: s.map(GROUPS.index), kind="stable").id
                if ids is None else ids)

@@ -11,8 +11,8 @@ import re
 import time
 from pathlib import Path
 
-from .errors import InputError
-from .paths import NOTEBOOKS, REPORTS
+from pfdea.errors import InputError
+from pfdea.paths import NOTEBOOKS, REPORTS
 
 
 def notebook_paths(folder: str | Path = NOTEBOOKS) -> list[Path]:

@@ -19,7 +19,7 @@ On top of it:
   by key (:func:`published_agreement`).
 * The map-level comparison the seed only did by eye: :func:`model_to_sensel_grid` resamples the
   model's stress onto the 44 x 44 sensel grid of the film, in the film's frame
-  (:func:`film_geometry`: for the phantom, exactly where :func:`pfdea.phantom.film_frame` puts the
+  (:func:`film_geometry`: for the phantom, exactly where :func:`pfdea.synth.specimens.film_frame` puts the
   film), and :func:`map_metrics` gives the map correlation and the contact-area Dice coefficient.
 * Model building (notebook 02): :func:`split_summary`, :func:`thickness_summary`, and the mesh
   convergence study :func:`convergence_study` / :func:`convergence_change` (seed Figure 4.3: 4.0 to
@@ -36,13 +36,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pfdea.aims.tables import StudyTables, as_dataframes, merge_parameters
 from pfdea.errors import InputError
 from pfdea.paths import PROCESSED, RAW
 
 __all__ = ["BASE_MATERIAL", "METRIC_COLUMNS", "CONVERGENCE_EDGES_MM", "SEED_CONVERGENCE_PCT",
            "FilmGeometry", "load_specimen", "resolve_trial", "position_pose", "solve_pose",
            "model_rows", "film_rows", "solve_position", "validation_positions", "validation_table",
-           "facet_comparison", "lateral_medial", "agreement", "published_agreement", "film_geometry",
+           "facet_comparison", "lateral_medial", "agreement", "published_agreement", "film_geometry", "study_tables", "build", "DEFAULTS", "convergence_surfaces",
            "model_to_sensel_grid", "dice", "map_correlation", "map_metrics", "map_comparison",
            "split_summary", "thickness_summary", "convergence_study", "convergence_change",
            "building_published", "pose_recovery", "tables_41_42", "plot_split", "plot_maps", "plot_ratios", "plot_convergence",
@@ -77,9 +78,8 @@ def load_specimen(folder, edge_mm: float | None = None):
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> d = write_specimens(tempfile.mkdtemp(), numbers=(1,), edge_mm=3.0)[0]
+    >>> from pfdea.synth.example import example_specimen_dir
+    >>> d = example_specimen_dir()
     >>> load_specimen(d).name
     'specimen_1'
     """
@@ -91,27 +91,19 @@ def load_specimen(folder, edge_mm: float | None = None):
     return model
 
 
-def resolve_trial(position_dir) -> Path:
-    """The trial folder of a position: the folder itself when it holds ``digitizer.csv``, else its
-    first ``trial_<k>`` sub-folder.
+def resolve_trial(position_dir, trial: int | None = None) -> Path:
+    """The trial folder of a position (:func:`pfdea.layout.trial_folder`): ``trial_<trial>``, or the
+    lowest-numbered trial; its digitizer.csv must exist (nothing is substituted).
 
     Examples
     --------
-    >>> import tempfile, pathlib
-    >>> d = pathlib.Path(tempfile.mkdtemp()) / "15_neutral" / "trial_1"; d.mkdir(parents=True)
-    >>> _ = (d / "digitizer.csv").write_text("body,face,x,y,z\\n")
-    >>> resolve_trial(d.parent).name
+    >>> from pfdea.synth.example import example_specimen_dir
+    >>> resolve_trial(example_specimen_dir() / "positions" / "15_neutral").name
     'trial_1'
     """
-    folder = Path(position_dir)
-    if (folder / "digitizer.csv").is_file():
-        return folder
-    trials = sorted((p for p in folder.glob("trial_*") if (p / "digitizer.csv").is_file()),
-                    key=lambda p: p.name)
-    if not folder.is_dir() or not trials:
-        raise InputError(f"{folder}: not a position/trial folder (no digitizer.csv here or in a trial_<k> "
-                         f"sub-folder)")
-    return trials[0]
+    from pfdea.layout import trial_folder
+
+    return trial_folder(position_dir, trial)
 
 
 def position_pose(model, position_dir) -> dict:
@@ -122,9 +114,8 @@ def position_pose(model, position_dir) -> dict:
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> d = write_specimens(tempfile.mkdtemp(), numbers=(1,), edge_mm=3.0)[0]
+    >>> from pfdea.synth.example import example_specimen_dir
+    >>> d = example_specimen_dir()
     >>> pose = position_pose(load_specimen(d), d / "positions" / "15_neutral")
     >>> pose["position"], pose["trial"], pose["T_femur_patella"].shape
     ('15_neutral', 1, (4, 4))
@@ -150,7 +141,7 @@ def solve_pose(model, T_femur_patella, material=None, method: str = "ray", max_d
     Examples
     --------
     >>> import numpy as np
-    >>> from pfdea.phantom import specimen
+    >>> from pfdea.synth.specimens import specimen
     >>> m = specimen(1, edge_mm=3.0)
     >>> solve_pose(m, np.eye(4)).force_n    # the scan pose leaves a gap: no contact
     0.0
@@ -168,7 +159,7 @@ def model_rows(result, model) -> pd.DataFrame:
     Examples
     --------
     >>> import numpy as np
-    >>> from pfdea.phantom import specimen
+    >>> from pfdea.synth.specimens import specimen
     >>> m = specimen(1, edge_mm=3.0)
     >>> model_rows(solve_pose(m, np.eye(4)), m).facet.tolist()
     ['lateral', 'medial', 'total']
@@ -185,7 +176,7 @@ def film_rows(pressure, model, threshold_mpa: float = 0.0) -> pd.DataFrame:
     Examples
     --------
     >>> import numpy as np
-    >>> from pfdea.phantom import specimen
+    >>> from pfdea.synth.specimens import specimen
     >>> m = specimen(1, edge_mm=3.0)
     >>> film_rows(m.experiments["0_neutral"][1]["pressure"], m).facet.tolist()
     ['lateral', 'medial', 'total']
@@ -230,9 +221,8 @@ def solve_position(model, position_dir, material=None, method: str = "ray", max_
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> d = write_specimens(tempfile.mkdtemp(), numbers=(1,), edge_mm=3.0)[0]
+    >>> from pfdea.synth.example import example_specimen_dir
+    >>> d = example_specimen_dir()
     >>> res, rows = solve_position(load_specimen(d), d / "positions" / "15_neutral" / "trial_1")
     >>> rows.source.unique().tolist(), bool(res.force_n > 50)
     (['model', 'film'], True)
@@ -252,17 +242,17 @@ def solve_position(model, position_dir, material=None, method: str = "ray", max_
 
 # ------------------------------------------------------------------------------ all positions
 def validation_positions() -> list[str]:
-    """Folder names of the ten validation positions, in the row order of Tables 4.1/4.2.
+    """Folder names of the ten validation positions, in the row order of Tables 4.1/4.2 (read from
+    the transcribed Table 4.1).
 
     Examples
     --------
     >>> validation_positions()[:3]
     ['0_er5', '0_neutral', '0_ir5']
     """
-    from pfdea.phantom import position_name
-    from pfdea.phantom import validation_positions as vp
+    from pfdea.datasets import dissertation_table
 
-    return [position_name(f, a) for f, a in vp()]
+    return list(dict.fromkeys(dissertation_table("4.1").position))
 
 
 def _specimen_dir(raw_dir, specimen) -> Path:
@@ -304,9 +294,8 @@ def validation_table(raw_dir=RAW, specimens=(1, 2), methods=("ray", "seed"), pos
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> raw = tempfile.mkdtemp(); _ = write_specimens(raw, numbers=(1,), edge_mm=3.0)
+    >>> from pfdea.synth.example import example_raw_dir
+    >>> raw = example_raw_dir()
     >>> t = validation_table(raw, specimens=(1,), positions=["0_neutral"], progress=False)
     >>> len(t), sorted(t.method.unique())
     (12, ['ray', 'seed'])
@@ -504,53 +493,29 @@ class FilmGeometry:
         return self.rows * self.spacing_mm[0], self.cols * self.spacing_mm[1]
 
 
-def _phantom_film_transform(shape, rows, cols, spacing):
-    """The film placement of :func:`pfdea.phantom.film_frame` as a rigid map (MR patella -> film mm)."""
-    from pfdea import phantom
-
-    right = dataclasses.replace(shape, side="R")
-    th = np.radians(right.patella_seat_theta_deg)
-    w_dir = np.array([0.0, np.cos(th), -np.sin(th)])        # patella local w (anterior)
-    e_sup = np.array([0.0, np.sin(th), np.cos(th)])         # patella local v (superior)
-    x0 = right.groove_x_mm - right.patella_ridge_u_mm
-    seat = phantom._patella_seat(right)
-    v0 = phantom._PC_V0
-    height, width = rows * spacing[0], cols * spacing[1]
-    T = np.eye(4)
-    T[:3, :3] = np.vstack([[1.0, 0.0, 0.0], -e_sup, w_dir])
-    # film x = u + W/2 (u = x - x0; a left knee is the mirror image with columns flipped: x + x0)
-    T[:3, 3] = [width / 2 - (x0 if shape.side == "R" else -x0), height / 2 + v0, -seat]
-    return T
-
-
 def film_geometry(model, rows: int = 44, cols: int = 44, spacing_mm=(1.27, 1.27)) -> FilmGeometry:
     """Film placement on a specimen's patella.
 
-    For a phantom specimen (``specimen.json`` holds its ``shape``) this is exactly the mapping of
-    :func:`pfdea.phantom.film_frame`: the film lies in the patella's frontal plane, centred on the
-    cartilage domain, columns toward the subject's right, row 0 superior. For other specimens the
-    film is centred on the area-weighted centroid of the patellar articular surface, in the plane of
-    the patellar frame's x (medial-lateral) and z (superior) axes (seed App. B.1.3 frame).
+    When the specimen's data state where the film lay (``specimen.json`` ``film``, read by
+    :func:`pfdea.layout.read_specimen`; the phantom generator writes it), that placement is used,
+    for real and synthetic specimens alike (``source == "specimen.json"``). Otherwise the film is
+    centred on the area-weighted centroid of the patellar articular surface, in the plane of the
+    patellar frame's x (medial-lateral) and z (superior) axes (seed App. B.1.3 frame), with ``rows``
+    x ``cols`` sensels of ``spacing_mm`` (``source == "patellar frame"``). Columns run toward the
+    subject's right, row 0 superior.
 
     Examples
     --------
-    >>> from pfdea.phantom import specimen
-    >>> g = film_geometry(specimen(1, edge_mm=3.0))
+    >>> from pfdea.synth.example import example_model
+    >>> g = film_geometry(example_model())
     >>> g.source, g.T_film_patella.shape
-    ('phantom', (4, 4))
+    ('specimen.json', (4, 4))
     """
-    from pfdea.phantom import KneeShape
-
-    shape = getattr(model, "shape", None)
-    if not isinstance(shape, KneeShape) and isinstance((model.info or {}).get("shape"), dict):
-        try:
-            shape = KneeShape(**model.info["shape"])
-        except TypeError as err:
-            raise InputError(f"{model.name}: specimen.json 'shape' is not a KneeShape ({err})") from None
+    film = getattr(model, "film", None)
+    if film is not None:
+        return FilmGeometry(np.asarray(film.T_film_patella, float), int(film.rows), int(film.cols),
+                            tuple(film.spacing_mm), True, "specimen.json")
     spacing = tuple(float(s) for s in spacing_mm)
-    if isinstance(shape, KneeShape):
-        T = _phantom_film_transform(shape, rows, cols, spacing)
-        return FilmGeometry(T, rows, cols, spacing, True, "phantom")
     frame = model.patella.frame
     if frame is None:
         raise InputError(f"{model.name}: the patella has no facet frame (landmarks); cannot place the film")
@@ -705,9 +670,8 @@ def map_comparison(results: dict, models: dict, raw_dir=RAW, threshold_mpa: floa
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> raw = tempfile.mkdtemp(); _ = write_specimens(raw, numbers=(1,), edge_mm=3.0)
+    >>> from pfdea.synth.example import example_raw_dir
+    >>> raw = example_raw_dir()
     >>> _, res, mods = validation_table(raw, (1,), ("ray",), ["15_ir5"], return_results=True, progress=False)
     >>> t, grids = map_comparison(res, mods, raw)
     >>> bool(0 < t.dice.iloc[0] <= 1)
@@ -740,7 +704,7 @@ def split_summary(model) -> pd.DataFrame:
 
     Examples
     --------
-    >>> from pfdea.phantom import specimen
+    >>> from pfdea.synth.specimens import specimen
     >>> split_summary(specimen(1, edge_mm=3.0))[["body", "surface"]].values.tolist()[:2]
     [['femur', 'articular'], ['femur', 'subchondral']]
     """
@@ -762,7 +726,7 @@ def thickness_summary(model) -> pd.DataFrame:
 
     Examples
     --------
-    >>> from pfdea.phantom import specimen
+    >>> from pfdea.synth.specimens import specimen
     >>> t = thickness_summary(specimen(1, edge_mm=3.0)).set_index("body")
     >>> bool(t.loc["patella", "mean_mm"] > t.loc["femur", "mean_mm"])
     True
@@ -778,12 +742,40 @@ def thickness_summary(model) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
+def convergence_surfaces(folder, edge_mm: float) -> dict:
+    """The specimen's four surfaces at one mesh size, for the convergence study.
+
+    Read from ``convergence/edge_<e>mm/`` when the specimen has it (the phantom writes the same
+    surfaces sampled at each size there, as a segmentation remeshed at several sizes would be);
+    otherwise the specimen's own cartilage is remeshed to ``edge_mm`` (:func:`pfdea.mesh.remesh`)
+    and its bones kept.
+
+    Examples
+    --------
+    >>> from pfdea.synth.example import example_specimen_dir
+    >>> sorted(convergence_surfaces(example_specimen_dir(), 4.0))
+    ['femur_bone', 'femur_cartilage', 'patella_bone', 'patella_cartilage']
+    """
+    from pfdea import mesh as pmesh
+    from pfdea.layout import SPECIMEN_MESHES, find_mesh
+
+    folder = Path(folder)
+    sub = folder / "convergence" / f"edge_{float(edge_mm):g}mm"
+    if sub.is_dir():
+        return {name: pmesh.load(find_mesh(sub, name)) for name in SPECIMEN_MESHES}
+    out = {}
+    for name in SPECIMEN_MESHES:
+        m = pmesh.load(find_mesh(folder, name))
+        out[name] = pmesh.remesh(m, float(edge_mm)) if name.endswith("cartilage") else m
+    return out
+
+
 def convergence_study(raw_dir=RAW, specimen=1, position: str = "15_neutral", edges=CONVERGENCE_EDGES_MM,
                       methods=("ray", "seed"), material=None, max_depth_mm: float = 10.0,
                       progress: bool = True) -> pd.DataFrame:
-    """Mesh convergence (seed 4.1.1.2, Figure 4.3): regenerate the phantom specimen's cartilage at
-    each edge length (pfdea.phantom.knee_surfaces), rebuild the model, pose it by the position's
-    cube frames (the same pose for every mesh) and solve.
+    """Mesh convergence (seed 4.1.1.2, Figure 4.3): the specimen's surfaces at each edge length
+    (:func:`convergence_surfaces`), the model rebuilt, posed by the position's cube frames (the same
+    pose for every mesh) and solved.
 
     ``max_depth_mm`` is the spring search depth (default the seed's 10 mm, as :func:`pfdea.contact.solve`).
     The table's ``max_depth_found_mm`` shows it was not reached.
@@ -795,28 +787,20 @@ def convergence_study(raw_dir=RAW, specimen=1, position: str = "15_neutral", edg
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> raw = tempfile.mkdtemp(); _ = write_specimens(raw, numbers=(1,), edge_mm=3.0)
+    >>> from pfdea.synth.example import example_specimen_dir
+    >>> raw = example_specimen_dir().parent.parent
     >>> c = convergence_study(raw, edges=(4.0, 3.0), methods=("ray",), progress=False)
     >>> c.edge_mm.unique().tolist()
     [4.0, 3.0]
     """
     from pfdea.model import JointModel
-    from pfdea.phantom import KneeShape, knee_surfaces
 
     folder = _specimen_dir(raw_dir, specimen)
     base = load_specimen(folder)
-    shape = base.shape if isinstance(base.shape, KneeShape) else None
-    if shape is None:
-        if "shape" not in (base.info or {}):
-            raise InputError(f"{folder}/specimen.json: no phantom 'shape'; the convergence study regenerates "
-                             f"a phantom specimen's meshes")
-        shape = KneeShape(**base.info["shape"])
     pose = position_pose(base, folder / "positions" / position)
     rows = []
     for edge in _progress(list(edges), "mesh sizes", len(edges), progress):
-        meshes = knee_surfaces(shape, float(edge), bone_edge_mm=max(float(edge), 1.5))
+        meshes = convergence_surfaces(folder, edge)
         model = JointModel.from_meshes(meshes, base.landmarks, side=base.side, name=base.name, info=base.info)
         for method in methods:
             res = solve_pose(model, pose["T_femur_patella"], material, method, max_depth_mm)
@@ -892,9 +876,8 @@ def pose_recovery(model, positions=None) -> pd.DataFrame:
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> d = write_specimens(tempfile.mkdtemp(), numbers=(1,), edge_mm=3.0)[0]
+    >>> from pfdea.synth.example import example_specimen_dir
+    >>> d = example_specimen_dir()
     >>> e = pose_recovery(load_specimen(d), ["15_neutral"])
     >>> bool((e.rotation_error_deg < 0.5).all())
     True
@@ -907,17 +890,16 @@ def pose_recovery(model, positions=None) -> pd.DataFrame:
     if model.path is None:
         raise InputError(f"{model.name}: read the model from its folder (load_specimen) to find its positions")
     rows = []
-    for folder in model.positions():
-        pos, trial = folder.parent.name, folder.name
+    for pos, k, folder in sorted(model.trial_folders(), key=lambda t: str(t[2])):
         if positions is not None and pos not in positions:
             continue
-        key = f"{pos}/{trial}"
+        key = f"{pos}/trial_{k}"
         if key not in truth:
             continue
         T_true = np.asarray(truth[key]["T_femur_patella"], float).reshape(4, 4)
         T = position_pose(model, folder)["T_femur_patella"]
         err = invert(T_true) @ T
-        rows.append({"specimen": model.name, "position": pos, "trial": int(trial.split("_")[-1]),
+        rows.append({"specimen": model.name, "position": pos, "trial": k,
                      "rotation_error_deg": rotation_angle_deg(err),
                      "translation_error_mm": float(np.linalg.norm(T[:3, 3] - T_true[:3, 3]))})
     return pd.DataFrame(rows)
@@ -958,7 +940,7 @@ def plot_split(ax, body, axis: int = 0, at_mm: float | None = None):
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> import matplotlib.pyplot as plt
-    >>> from pfdea.phantom import specimen
+    >>> from pfdea.synth.specimens import specimen
     >>> ax = plot_split(plt.subplots()[1], specimen(1, edge_mm=3.0).patella, axis=2)
     """
     import trimesh
@@ -1001,11 +983,11 @@ def plot_maps(axes, model, result, film, geometry=None, vmax=None, title=""):
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> import matplotlib.pyplot as plt
-    >>> from pfdea.phantom import specimen
+    >>> from pfdea.synth.specimens import specimen
     >>> m = specimen(1, edge_mm=3.0); tr = m.experiments["15_ir5"][1]
     >>> axes = plot_maps(plt.subplots(1, 3)[1], m, solve_pose(m, tr["pose"]["T_femur_patella"]), tr["pressure"])
     """
-    from pfdea import plots
+    from pfdea.viz import plots
 
     geometry = film_geometry(model) if geometry is None else geometry
     film = np.asarray(film, float)
@@ -1092,7 +1074,7 @@ def plot_poses(ax, model, pose, view=(1, 2), n_points: int = 4000, seed: int = 0
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> import matplotlib.pyplot as plt
-    >>> from pfdea.phantom import specimen
+    >>> from pfdea.synth.specimens import specimen
     >>> m = specimen(1, edge_mm=3.0)
     >>> ax = plot_poses(plt.subplots()[1], m, {"T_femur_patella": np.eye(4), "position": "scan"})
     """
@@ -1126,46 +1108,70 @@ def plot_poses(ax, model, pose, view=(1, 2), n_points: int = 4000, seed: int = 0
 
 
 # ------------------------------------------------------------------------------ the study step
-def run(raw_dir=RAW, out_dir=PROCESSED, convergence_edges=CONVERGENCE_EDGES_MM,
-        convergence_position: str = "15_neutral", methods=("ray", "seed")) -> dict:
-    """Every table of notebooks 02 and 03, saved with provenance (``02_*``, ``03_*``).
+#: Parameters of Aim 2 (:func:`build`, :func:`study_tables`): model building (02) and validation (03).
+DEFAULTS = {"specimens": [1, 2], "methods": ["ray", "seed"], "positions": None, "trial": "first",
+            "convergence_specimen": 1, "convergence_position": "15_neutral",
+            "convergence_edges_mm": list(CONVERGENCE_EDGES_MM), "max_depth_mm": 10.0}
+
+
+def study_tables(tables: dict, raw_dir=RAW, params=None) -> StudyTables:
+    """Aim 2's tables (02_* and/or 03_*) with the parameters that made them and the specimen
+    folders as inputs; save them with :meth:`StudyTables.save` (numbers rounded to 6 decimals).
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> raw = tempfile.mkdtemp(); _ = write_specimens(raw, edge_mm=3.0)
-    >>> tables = run(raw, tempfile.mkdtemp(), convergence_edges=(4.0, 3.0))   # doctest: +SKIP
+    >>> from pfdea.synth.example import example_raw_dir
+    >>> st = study_tables({"03_demo": pd.DataFrame({"a": [1.0]})}, example_raw_dir(), {"specimens": [1]})
+    >>> st.parameters["max_depth_mm"], st.parameters["material"]["E"]
+    (10.0, 1.0)
     """
-    from pfdea.provenance import save_table
+    p = merge_parameters(DEFAULTS, params, "validation.study_tables")
+    if p["positions"] is None:
+        p["positions"] = validation_positions()
+    p = {**p, "material": {"E": BASE_MATERIAL.E, "nu": BASE_MATERIAL.nu, "law": BASE_MATERIAL.law}}
+    inputs = [_specimen_dir(raw_dir, s) for s in p["specimens"]]
+    return StudyTables("02_03_aim2", as_dataframes(tables), p, inputs, decimals=6)
 
+
+def build(raw_dir=RAW, params=None) -> StudyTables:
+    """Every table of notebooks 02 and 03 (``02_*``, ``03_*``) as :class:`~pfdea.aims.tables.StudyTables`.
+
+    Examples
+    --------
+    >>> from pfdea.synth.example import example_raw_dir
+    >>> st = build(example_raw_dir(), {"specimens": [1], "methods": ["ray"], "positions": ["15_neutral"],
+    ...                                "convergence_edges_mm": [4.0, 3.0]})
+    >>> "03_agreement" in st, "02_mesh_convergence" in st
+    (True, True)
+    """
+    p = merge_parameters(DEFAULTS, params, "validation.build")
     raw_dir = Path(raw_dir)
-    spec_dirs = [_specimen_dir(raw_dir, s) for s in (1, 2)]
-    models = [load_specimen(d) for d in spec_dirs]
-    t02 = {}
-    t02["02_split_summary"] = pd.concat([split_summary(m).assign(specimen=m.name) for m in models], ignore_index=True)
-    t02["02_thickness_summary"] = pd.concat([thickness_summary(m).assign(specimen=m.name) for m in models],
-                                            ignore_index=True)
-    t02["02_pose_recovery"] = pd.concat([pose_recovery(m) for m in models], ignore_index=True)
-    conv = convergence_study(raw_dir, 1, convergence_position, convergence_edges, methods)
-    t02["02_mesh_convergence"] = conv
-    t02["02_convergence_change"] = convergence_change(conv)
-    t02["02_published_comparison"] = building_published(t02["02_convergence_change"], t02["02_thickness_summary"])
-    p02 = {"convergence_specimen": 1, "convergence_position": convergence_position,
-           "convergence_edges_mm": list(convergence_edges), "methods": list(methods), "max_depth_mm": 4.0,
-           "material": "E=1 MPa, nu=0.42, linear"}
-    t03 = {}
-    table, results, mods = validation_table(raw_dir, (1, 2), methods, return_results=True)
+    specimens, methods = list(p["specimens"]), list(p["methods"])
+    models = [load_specimen(_specimen_dir(raw_dir, s)) for s in specimens]
+    t = {}
+    t["02_split_summary"] = pd.concat([split_summary(m).assign(specimen=m.name) for m in models], ignore_index=True)
+    t["02_thickness_summary"] = pd.concat([thickness_summary(m).assign(specimen=m.name) for m in models],
+                                          ignore_index=True)
+    t["02_pose_recovery"] = pd.concat([pose_recovery(m) for m in models], ignore_index=True)
+    conv = convergence_study(raw_dir, p["convergence_specimen"], p["convergence_position"],
+                             p["convergence_edges_mm"], methods, max_depth_mm=p["max_depth_mm"])
+    t["02_mesh_convergence"] = conv
+    t["02_convergence_change"] = convergence_change(conv)
+    t["02_published_comparison"] = building_published(t["02_convergence_change"], t["02_thickness_summary"])
+    table, results, mods = validation_table(raw_dir, specimens, methods, positions=p["positions"],
+                                            return_results=True)
     comp = facet_comparison(table)
-    t03["03_facet_stress"] = table
-    t03["03_facet_comparison"] = comp
-    t03["03_lateral_medial"] = lateral_medial(comp)
-    t03["03_agreement"] = agreement(comp)
-    t03["03_published_comparison"] = published_agreement(t03["03_agreement"])
-    t03["03_map_comparison"] = map_comparison(results, mods, raw_dir)[0]
-    p03 = {"specimens": [1, 2], "methods": list(methods), "positions": validation_positions(), "trial": "first",
-           "material": "E=1 MPa, nu=0.42, linear"}
-    for tables, params in ((t02, p02), (t03, p03)):
-        for name, df in tables.items():
-            save_table(df.round(6), name, params, spec_dirs, out_dir=out_dir)
-    return {**t02, **t03}
+    t["03_facet_stress"] = table
+    t["03_facet_comparison"] = comp
+    t["03_lateral_medial"] = lateral_medial(comp)
+    t["03_agreement"] = agreement(comp)
+    t["03_published_comparison"] = published_agreement(t["03_agreement"])
+    t["03_map_comparison"] = map_comparison(results, mods, raw_dir)[0]
+    return study_tables(t, raw_dir, p)
+
+
+def run(raw_dir=RAW, out_dir=PROCESSED, **params) -> dict:
+    """:func:`build` then :meth:`StudyTables.save` to ``out_dir``; returns the tables by name."""
+    st = build(raw_dir, params)
+    st.save(out_dir)
+    return dict(st.tables)

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import InputError
+from pfdea.errors import InputError
 
 
 def _face_values(mesh, values, name="values"):
@@ -110,7 +110,7 @@ def bland_altman_plot(ax, model, reference, ba=None, label=None, **scatter_kw):
     >>> import matplotlib.pyplot as plt
     >>> ax = bland_altman_plot(plt.subplots()[1], [1.0, 2.0, 3.1, 4.2], [1.1, 1.9, 3.0, 4.0])
     """
-    from . import stats
+    from pfdea import stats
 
     model = np.asarray(model, dtype=float)
     reference = np.asarray(reference, dtype=float)
@@ -151,7 +151,7 @@ def show_interactive(fig):
     """Display a plotly figure in the notebook as HTML (rotate it with the mouse).
 
     The stored notebooks link plotly.js instead of carrying it (they stay small);
-    :func:`pfdea.report.export_html` puts the library inline into the HTML reports, so those work
+    :func:`pfdea.viz.report.export_html` puts the library inline into the HTML reports, so those work
     offline. The output is volatile (random element ids): notebooks mark such cells
     ``# NBVAL_IGNORE_OUTPUT``.
     """

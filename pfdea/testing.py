@@ -1,36 +1,26 @@
-"""Benchmark and analytic verification cases of the contact solve: ``python -m pfdea.bench``.
+"""Analytic verification cases and mesh builders shared by the tests and the benchmark.
 
-Prints, in one run (so that ratios compare like with like):
-
-* the Lenhart 2015 knee (when ``pfdea.paths.knee_geometry_dir()`` finds it): faces, time per pose
-  (median of repeats) of ``method="ray"`` and ``method="seed"``, and of trimesh's own ray
-  intersector (``trimesh.ray.ray_triangle``) answering the same depth query, as ratios;
-* a rigid sphere pressed into a flat layer at 1.0, 0.5 and 0.25 mm edges (about 100k faces a side
-  at 0.25 mm): the same timings;
-* the analytic error table (method x edge size) of peak stress, force and contact area;
-* then ``pfdea.bench_kinematics.run()`` when that module exists.
-
-The analytic cases are public so that the tests use exactly the meshes the benchmark reports on.
+The cases of the verification ladder's first rung (docs/architecture.md): a rigid sphere pressed
+into an elastic layer, a cylinder in a groove, flat on flat, and the real Lenhart 2015 knee at a
+reference pose, each as posed :class:`pfdea.contact.Cartilage` objects with their analytic answer.
+The tests and ``python -m pfdea.bench`` use exactly these meshes, so the benchmark reports on what
+the tests check.
 """
 from __future__ import annotations
 
 import functools
-import importlib
-import importlib.util
-import time
 
 import numpy as np
-import pandas as pd
 import trimesh
 from scipy import integrate, optimize
 from scipy.spatial import Delaunay
 
-from pfdea.contact import Cartilage, Material, solve
+from pfdea.contact import Cartilage, Material
 from pfdea.errors import InputError
 
 __all__ = [
     "sphere_on_layer", "sphere_reference", "cylinder_in_groove", "flat_on_flat", "lenhart_knee",
-    "trimesh_depth", "median_time", "analytic_error_table", "main", "LENHART_TOUCH_TX_MM",
+    "trimesh_depth", "hex_lattice", "rect_grid", "sheet", "LENHART_TOUCH_TX_MM",
 ]
 
 #: Translation of the Lenhart patella along the femoral x axis (anterior) at which its articular
@@ -43,7 +33,7 @@ LENHART_NATIVE_OVERLAP_MM = 1.0
 
 # ------------------------------------------------------------------------------------------------
 # meshes of the analytic cases
-def _hex_lattice(edge, half_width, angle_deg=0.0, offset=(0.0, 0.0)):
+def hex_lattice(edge, half_width, angle_deg=0.0, offset=(0.0, 0.0)):
     """Equilateral triangulation (edge ``edge``) of the square ``|x|, |y| <= half_width``."""
     n = int(np.ceil(1.5 * half_width / edge)) + 2
     i, j = np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1), indexing="ij")
@@ -58,7 +48,7 @@ def _hex_lattice(edge, half_width, angle_deg=0.0, offset=(0.0, 0.0)):
     return pts, tri[(e < 1.01 * edge).all(axis=1)]
 
 
-def _rect_grid(edge, x_range, y_range):
+def rect_grid(edge, x_range, y_range):
     """Right-triangle grid of the rectangle (vertices exactly on its boundary)."""
     nx = max(int(np.ceil((x_range[1] - x_range[0]) / edge)), 1)
     ny = max(int(np.ceil((y_range[1] - y_range[0]) / edge)), 1)
@@ -69,7 +59,7 @@ def _rect_grid(edge, x_range, y_range):
     return pts, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
 
 
-def _sheet(vertices, faces, normal_sign_z=None, outward_from=None):
+def sheet(vertices, faces, normal_sign_z=None, outward_from=None):
     """Trimesh with faces wound so normals point to ``sign * z`` or away from a point/axis."""
     mesh = trimesh.Trimesh(vertices, faces, process=False)
     mesh.remove_unreferenced_vertices()
@@ -93,7 +83,7 @@ def sphere_reference(radius_mm, depth_mm, K, h):
 
     Examples
     --------
-    >>> from pfdea.bench import sphere_reference
+    >>> from pfdea.testing import sphere_reference
     >>> ref = sphere_reference(40.0, 0.01, K=1.0, h=1.0)
     >>> round(float(ref["force_n"] / (3.141592653589793 * 40 * 0.01 ** 2)), 3)
     1.0
@@ -121,7 +111,7 @@ def sphere_on_layer(edge_mm, radius_mm=40.0, depth_mm=1.0, patch_radius_mm=None,
 
     Examples
     --------
-    >>> from pfdea.bench import sphere_on_layer
+    >>> from pfdea.testing import sphere_on_layer
     >>> from pfdea.contact import solve, Material
     >>> patella, femur, ref = sphere_on_layer(1.0)
     >>> res = solve(patella, femur, Material())
@@ -134,16 +124,16 @@ def sphere_on_layer(edge_mm, radius_mm=40.0, depth_mm=1.0, patch_radius_mm=None,
     layer = layer_half_width_mm if layer_half_width_mm is not None else patch + 2 * e
     if patch >= R:
         raise InputError(f"patch_radius_mm={patch!r}: must be smaller than radius_mm={R!r}")
-    pts, tri = _hex_lattice(e, patch)
+    pts, tri = hex_lattice(e, patch)
     r2 = (pts ** 2).sum(axis=1)
     inside = r2 <= patch * patch
     tri = tri[inside[tri].all(axis=1)]
     zc = R - d
     sphere_v = np.column_stack([pts, zc - np.sqrt(R * R - r2)])
     centre = np.array([0.0, 0.0, zc])
-    sphere = _sheet(sphere_v, tri, outward_from=lambda c: centre)
-    fpts, ftri = _hex_lattice(e, layer, angle_deg=17.0, offset=(0.31 * e, 0.17 * e))
-    plane = _sheet(np.column_stack([fpts, np.zeros(len(fpts))]), ftri, normal_sign_z=+1)
+    sphere = sheet(sphere_v, tri, outward_from=lambda c: centre)
+    fpts, ftri = hex_lattice(e, layer, angle_deg=17.0, offset=(0.31 * e, 0.17 * e))
+    plane = sheet(np.column_stack([fpts, np.zeros(len(fpts))]), ftri, normal_sign_z=+1)
     patella = Cartilage(sphere, np.full(len(sphere.faces), h_patella), name="sphere")
     femur = Cartilage(plane, np.full(len(plane.faces), h_femur), name="layer")
     return patella, femur, sphere_reference(R, d, Material().K, h_patella + h_femur)
@@ -167,7 +157,7 @@ def cylinder_in_groove(edge_mm, cylinder_radius_mm=15.0, groove_radius_mm=16.0, 
 
     Examples
     --------
-    >>> from pfdea.bench import cylinder_in_groove
+    >>> from pfdea.testing import cylinder_in_groove
     >>> p, f, ref = cylinder_in_groove(1.0)
     >>> round(ref["peak_mpa"], 4)
     0.3191
@@ -184,18 +174,18 @@ def cylinder_in_groove(edge_mm, cylinder_radius_mm=15.0, groove_radius_mm=16.0, 
     phi0 = optimize.brentq(t_of, 0.0, np.pi / 2 - 1e-9)
     force = L * 2.0 * integrate.quad(lambda p: K * t_of(p) / h * Rc, 0.0, phi0, epsabs=1e-12)[0]
     phi_max = min(1.3 * phi0 + 2 * e / Rc, np.pi / 2)
-    pts, tri = _rect_grid(e, (-phi_max * Rc, phi_max * Rc), (-L / 2, L / 2))
+    pts, tri = rect_grid(e, (-phi_max * Rc, phi_max * Rc), (-L / 2, L / 2))
     phi = pts[:, 0] / Rc
     cyl_v = np.column_stack([Rc * np.sin(phi), pts[:, 1], -c - Rc * np.cos(phi)])
-    cylinder = _sheet(cyl_v, tri, outward_from=lambda x: x * [0.0, 1.0, 0.0] - [0.0, 0.0, c])
+    cylinder = sheet(cyl_v, tri, outward_from=lambda x: x * [0.0, 1.0, 0.0] - [0.0, 0.0, c])
     psi_max = min(1.2 * phi_max * Rc / Rg + 2 * e / Rg, np.pi / 2)
-    gpts, gtri = _hex_lattice(e, max(psi_max * Rg, L / 2 + 2 * e), angle_deg=11.0, offset=(0.23 * e, 0.41 * e))
+    gpts, gtri = hex_lattice(e, max(psi_max * Rg, L / 2 + 2 * e), angle_deg=11.0, offset=(0.23 * e, 0.41 * e))
     keep = (np.abs(gpts[:, 0]) <= psi_max * Rg) & (np.abs(gpts[:, 1]) <= L / 2 + 2 * e)
     gtri = gtri[keep[gtri].all(axis=1)]
     psi = gpts[:, 0] / Rg
     groove_v = np.column_stack([Rg * np.sin(psi), gpts[:, 1], -Rg * np.cos(psi)])
     # normals toward the groove axis, i.e. away from the mirror image of the axis through the surface
-    groove = _sheet(groove_v, gtri, outward_from=lambda x: 2.0 * x - x * [0.0, 1.0, 0.0])
+    groove = sheet(groove_v, gtri, outward_from=lambda x: 2.0 * x - x * [0.0, 1.0, 0.0])
     patella = Cartilage(cylinder, np.full(len(cylinder.faces), h_patella), name="cylinder")
     femur = Cartilage(groove, np.full(len(groove.faces), h_femur), name="groove")
     return patella, femur, {"force_n": force, "peak_mpa": K * d / h, "area_mm2": 2 * phi0 * Rc * L}
@@ -212,16 +202,16 @@ def flat_on_flat(edge_mm, depth_mm=0.5, half_width_mm=5.0, h_patella=2.0, femur_
 
     Examples
     --------
-    >>> from pfdea.bench import flat_on_flat
+    >>> from pfdea.testing import flat_on_flat
     >>> p, f = flat_on_flat(1.0)
     >>> float(p.areas.sum())
     100.0
     """
     e, d, w = float(edge_mm), float(depth_mm), float(half_width_mm)
-    pts, tri = _rect_grid(e, (-w, w), (-w, w))
-    pat = _sheet(np.column_stack([pts, np.full(len(pts), -d)]), tri, normal_sign_z=-1)
-    fpts, ftri = _hex_lattice(0.83 * e, w + 2 * e, angle_deg=23.0, offset=(0.1 * e, 0.2 * e))
-    fem = _sheet(np.column_stack([fpts, np.zeros(len(fpts))]), ftri, normal_sign_z=+1)
+    pts, tri = rect_grid(e, (-w, w), (-w, w))
+    pat = sheet(np.column_stack([pts, np.full(len(pts), -d)]), tri, normal_sign_z=-1)
+    fpts, ftri = hex_lattice(0.83 * e, w + 2 * e, angle_deg=23.0, offset=(0.1 * e, 0.2 * e))
+    fem = sheet(np.column_stack([fpts, np.zeros(len(fpts))]), ftri, normal_sign_z=+1)
     hf = np.full(len(fem.faces), 2.0) if femur_thickness is None else femur_thickness(fem.triangles_center)
     return Cartilage(pat, np.full(len(pat.faces), h_patella), name="flat patella"), Cartilage(fem, hf, name="flat femur")
 
@@ -241,7 +231,7 @@ def lenhart_knee():
 
     Examples
     --------
-    >>> from pfdea.bench import lenhart_knee
+    >>> from pfdea.testing import lenhart_knee
     >>> knee = lenhart_knee()
     >>> knee is None or knee[0].n_faces == 6052
     True
@@ -274,7 +264,7 @@ def trimesh_depth(intersector, patella: Cartilage, femur_normals, max_depth_mm=1
     Examples
     --------
     >>> from trimesh.ray.ray_triangle import RayMeshIntersector
-    >>> from pfdea.bench import flat_on_flat, trimesh_depth
+    >>> from pfdea.testing import flat_on_flat, trimesh_depth
     >>> p, f = flat_on_flat(2.0)
     >>> d = trimesh_depth(RayMeshIntersector(f.surface), p, f.normals)
     >>> round(float(d.min()), 6), round(float(d.max()), 6)
@@ -289,90 +279,3 @@ def trimesh_depth(intersector, patella: Cartilage, femur_normals, max_depth_mm=1
     return np.where(np.isfinite(best), best, 0.0)
 
 
-def median_time(fn, repeats=7):
-    """Median wall time (s) of ``repeats`` calls of ``fn()`` after one warm-up call.
-
-    Examples
-    --------
-    >>> from pfdea.bench import median_time
-    >>> median_time(lambda: sum(range(10)), repeats=3) >= 0
-    True
-    """
-    fn()
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times))
-
-
-def _timing_row(case, patella, femur, repeats, trimesh_repeats):
-    from trimesh.ray.ray_triangle import RayMeshIntersector
-
-    material = Material()
-    t_ray = median_time(lambda: solve(patella, femur, material, method="ray"), repeats)
-    t_seed = median_time(lambda: solve(patella, femur, material, method="seed"), repeats)
-    intersector = RayMeshIntersector(femur.surface)
-    depth_tm = trimesh_depth(intersector, patella, femur.normals)
-    t_tm = median_time(lambda: trimesh_depth(intersector, patella, femur.normals), trimesh_repeats)
-    ray = solve(patella, femur, material, method="ray")
-    return {
-        "case": case, "patella_faces": patella.n_faces, "femur_faces": femur.n_faces,
-        "ray_ms": 1e3 * t_ray, "seed_ms": 1e3 * t_seed, "trimesh_ms": 1e3 * t_tm,
-        "trimesh/ray": t_tm / t_ray, "seed/ray": t_seed / t_ray,
-        "max|ray-trimesh| mm": float(np.abs(ray.depth - depth_tm).max()),
-        "area_mm2": ray.area_mm2, "force_n": ray.force_n,
-    }
-
-
-def analytic_error_table(edges=(1.0, 0.5, 0.25), methods=("ray", "seed")) -> pd.DataFrame:
-    """Relative errors of peak stress, force and area, sphere on layer (R 40 mm, d 1 mm), per method x edge.
-
-    Examples
-    --------
-    >>> from pfdea.bench import analytic_error_table
-    >>> table = analytic_error_table(edges=(1.0,), methods=("ray",))
-    >>> bool(table.loc[0, "force_err"] < 0.02)
-    True
-    """
-    rows = []
-    for edge in edges:
-        patella, femur, ref = sphere_on_layer(edge)
-        for method in methods:
-            res = solve(patella, femur, Material(), method=method)
-            rows.append({
-                "method": method, "edge_mm": edge, "patella_faces": patella.n_faces,
-                "peak_err": res.peak_mpa / ref["peak_mpa"] - 1.0,
-                "force_err": res.force_n / ref["force_n"] - 1.0,
-                "area_err": res.area_mm2 / ref["area_mm2"] - 1.0,
-            })
-    return pd.DataFrame(rows)
-
-
-def main(repeats: int = 7) -> None:
-    """Run the benchmark and print its tables (see the module docstring)."""
-    pd.set_option("display.width", 200)
-    pd.set_option("display.max_columns", 20)
-    rows = []
-    knee = lenhart_knee()
-    if knee is None:
-        print("Lenhart knee: not found (pfdea.paths.knee_geometry_dir() is None); skipped")
-    else:
-        patella, femur, T = knee
-        rows.append(_timing_row("Lenhart native", patella.transformed(T), femur, repeats, 3))
-    for edge in (1.0, 0.5, 0.25):
-        patella, femur, _ = sphere_on_layer(edge, patch_radius_mm=28.0, layer_half_width_mm=28.0)
-        rows.append(_timing_row(f"sphere-on-layer {edge} mm", patella, femur, repeats if edge > 0.3 else 3, 1))
-    print("Time per pose (median of repeats; trimesh = trimesh.ray.ray_triangle, same depth query)")
-    print(pd.DataFrame(rows).round(4).to_string(index=False))
-    print()
-    print("Analytic errors, sphere (R 40 mm) 1 mm into a flat layer (relative; linear law)")
-    print(analytic_error_table().round(5).to_string(index=False))
-    if importlib.util.find_spec("pfdea.bench_kinematics") is not None:
-        print()
-        importlib.import_module("pfdea.bench_kinematics").run()
-
-
-if __name__ == "__main__":
-    main()

@@ -34,7 +34,8 @@ import numpy as np
 import pandas as pd
 
 from pfdea.contact import ContactResult, Material
-from pfdea import validation as _validation
+from pfdea.aims import validation as _validation
+from pfdea.aims.tables import StudyTables, as_dataframes, merge_parameters
 from pfdea.errors import InputError
 from pfdea.paths import PROCESSED, RAW
 
@@ -43,7 +44,7 @@ __all__ = ["SPECIMEN", "POSITIONS", "MC_POSITIONS", "E_VALUES", "NU_VALUES", "BA
            "position_poses", "solve_pose", "facet_summary", "material_sweep", "linearity_in_E",
            "poisson_effect", "model_variants", "perturbation", "draw_perturbations",
            "kinematic_monte_carlo", "confidence_bands", "kinematic_uncertainty", "uncertainty_bands", "ratio_bands", "MC_METHODS", "pose_sensitivity", "displacement_sensitivity",
-           "published_comparison", "table_c", "save_tables", "plot_material_sweep", "plot_bands", "run"]
+           "published_comparison", "table_c", "study_tables", "build", "DEFAULTS", "plot_material_sweep", "plot_bands", "run"]
 
 #: Specimen folder (under ``<raw>/specimens``) the appendix is run on.
 SPECIMEN = "specimen_1"
@@ -76,13 +77,12 @@ def load_specimen(raw_dir=RAW, specimen: str = SPECIMEN):
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> raw = tempfile.mkdtemp(); _ = write_specimens(raw, numbers=(1,), edge_mm=2.0)
+    >>> from pfdea.synth.example import example_raw_dir
+    >>> raw = example_raw_dir()
     >>> load_specimen(raw).name
     'specimen_1'
     """
-    from pfdea import validation
+    from pfdea.aims import validation
 
     folder = Path(raw_dir) / "specimens" / str(specimen)
     if not folder.is_dir():
@@ -102,7 +102,7 @@ def _trial_dir(model, position: str, trial: int) -> Path:
 
 def position_pose(model, position: str, trial: int = 1) -> np.ndarray:
     """``T_femur_patella`` of one position from its digitised registration cubes (seed Eq. 4.5), by
-    :func:`pfdea.validation.position_pose` (the posing step of :func:`pfdea.validation.solve_position`).
+    :func:`pfdea.aims.validation.position_pose` (the posing step of :func:`pfdea.aims.validation.solve_position`).
 
     Parameters
     ----------
@@ -117,12 +117,12 @@ def position_pose(model, position: str, trial: int = 1) -> np.ndarray:
     --------
     >>> import tempfile
     >>> from pfdea.frames import is_rigid
-    >>> from pfdea.phantom import write_specimens
+    >>> from pfdea.synth.specimens import write_specimens
     >>> raw = tempfile.mkdtemp(); _ = write_specimens(raw, numbers=(1,), edge_mm=2.0)
     >>> is_rigid(position_pose(load_specimen(raw), "0_neutral"))
     True
     """
-    from pfdea import validation
+    from pfdea.aims import validation
 
     return validation.position_pose(model, _trial_dir(model, position, trial))["T_femur_patella"]
 
@@ -132,9 +132,8 @@ def position_poses(model, positions=POSITIONS, trial: int = 1) -> dict:
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> raw = tempfile.mkdtemp(); _ = write_specimens(raw, numbers=(1,), edge_mm=2.0)
+    >>> from pfdea.synth.example import example_raw_dir
+    >>> raw = example_raw_dir()
     >>> sorted(position_poses(load_specimen(raw), ["0_neutral", "15_ir5"]))
     ['0_neutral', '15_ir5']
     """
@@ -146,18 +145,18 @@ def position_poses(model, positions=POSITIONS, trial: int = 1) -> dict:
 # ------------------------------------------------------------------------------------ solving
 def solve_pose(model, T_femur_patella, material: Material | None = None, method: str = "ray") -> ContactResult:
     """Contact of the patella posed by ``T_femur_patella`` against the femur (femoral MR frame), by
-    :func:`pfdea.validation.solve_pose` (the step of :func:`pfdea.validation.solve_position`).
+    :func:`pfdea.aims.validation.solve_pose` (the step of :func:`pfdea.aims.validation.solve_position`).
 
     Examples
     --------
     >>> import numpy as np
-    >>> from pfdea.phantom import specimen, pf_pose
+    >>> from pfdea.synth.specimens import specimen, pf_pose
     >>> m = specimen(1, edge_mm=2.0)
     >>> res = solve_pose(m, pf_pose(m.shape, 30)["T_femur_patella"])
     >>> bool(res.force_n > 0)
     True
     """
-    from pfdea import validation
+    from pfdea.aims import validation
 
     return validation.solve_pose(model, T_femur_patella, BASE_MATERIAL if material is None else material, method)
 
@@ -170,7 +169,7 @@ def facet_summary(model, result: ContactResult) -> pd.DataFrame:
 
     Examples
     --------
-    >>> from pfdea.phantom import specimen, pf_pose
+    >>> from pfdea.synth.specimens import specimen, pf_pose
     >>> m = specimen(1, edge_mm=2.0)
     >>> s = facet_summary(m, solve_pose(m, pf_pose(m.shape, 30)["T_femur_patella"]))
     >>> s.facet.tolist()
@@ -222,7 +221,7 @@ def material_sweep(model, poses: dict, E_values=E_VALUES, nu_values=NU_VALUES, b
 
     Examples
     --------
-    >>> from pfdea.phantom import specimen, pf_pose
+    >>> from pfdea.synth.specimens import specimen, pf_pose
     >>> m = specimen(1, edge_mm=2.0)
     >>> sw = material_sweep(m, {"30_neutral": pf_pose(m.shape, 30)["T_femur_patella"]}, [1, 2], [0.42])
     >>> t = sw[(sw.parameter == "E") & (sw.facet == "total")]
@@ -366,7 +365,7 @@ def model_variants(model, poses: dict, variants=tuple(VARIANTS), base: Material 
 
     Examples
     --------
-    >>> from pfdea.phantom import specimen, pf_pose
+    >>> from pfdea.synth.specimens import specimen, pf_pose
     >>> m = specimen(1, edge_mm=2.0)
     >>> v = model_variants(m, {"30_neutral": pf_pose(m.shape, 30)["T_femur_patella"]}, ["linear_ray", "log_ray"])
     >>> t = v[v.facet == "total"].set_index("variant")
@@ -496,7 +495,7 @@ def kinematic_monte_carlo(model, poses: dict, sd_mm=0.7, sd_deg=0.9, n_draws: in
 
     Examples
     --------
-    >>> from pfdea.phantom import specimen, pf_pose
+    >>> from pfdea.synth.specimens import specimen, pf_pose
     >>> m = specimen(1, edge_mm=2.0)
     >>> mc = kinematic_monte_carlo(m, {"30_neutral": pf_pose(m.shape, 30)["T_femur_patella"]}, 0.0, 0.0, n_draws=2)
     >>> t = mc[mc.facet == "total"]
@@ -585,7 +584,7 @@ def kinematic_uncertainty(model, poses: dict, n_draws: int = 200, seed: int = 0,
 
     Examples
     --------
-    >>> from pfdea.phantom import specimen, pf_pose
+    >>> from pfdea.synth.specimens import specimen, pf_pose
     >>> m = specimen(1, edge_mm=2.0)
     >>> mc = kinematic_uncertainty(m, {"30_neutral": pf_pose(m.shape, 30)["T_femur_patella"]}, 2, progress=False)
     >>> sorted(set(zip(mc.scenario, mc.method)))
@@ -686,7 +685,7 @@ def pose_sensitivity(model, poses: dict, step_mm: float = 0.5, step_deg: float =
 
     Examples
     --------
-    >>> from pfdea.phantom import specimen, pf_pose
+    >>> from pfdea.synth.specimens import specimen, pf_pose
     >>> m = specimen(1, edge_mm=2.0)
     >>> s = pose_sensitivity(m, {"30_neutral": pf_pose(m.shape, 30)["T_femur_patella"]})
     >>> sorted(s.axis.unique())[:2], s.shape
@@ -813,7 +812,7 @@ def table_c(raw_dir=RAW, specimens=(1, 2), method: str = "ray", positions=None, 
     """pfdea's counterpart of the Appendix C table: Pearson r of the lateral / medial ratio of contact
     area, mean and peak stress between film and DEA, per specimen and pooled.
 
-    Model and film rows come from :func:`pfdea.validation.validation_table` (first trial of each
+    Model and film rows come from :func:`pfdea.aims.validation.validation_table` (first trial of each
     validation position); r and p from :func:`pfdea.stats.pearson`.
 
     Returns
@@ -823,15 +822,14 @@ def table_c(raw_dir=RAW, specimens=(1, 2), method: str = "ray", positions=None, 
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> raw = tempfile.mkdtemp(); _ = write_specimens(raw, numbers=(1,), edge_mm=3.0)
+    >>> from pfdea.synth.example import example_raw_dir
+    >>> raw = example_raw_dir()
     >>> t = table_c(raw, specimens=(1,), positions=["0_neutral", "15_ir5", "0_er5"], progress=False)
     >>> t.ratio_of.tolist(), t.n.tolist()
     (['contact_area', 'mean_stress', 'peak_stress'], [3, 3, 3])
     """
     from pfdea.stats import pearson
-    from pfdea.validation import validation_table
+    from pfdea.aims.validation import validation_table
 
     rows = validation_table(raw_dir, specimens=specimens, methods=(method,), positions=positions, progress=progress)
     facets = rows[rows.facet != "total"]
@@ -909,14 +907,25 @@ def plot_bands(ax, bands: pd.DataFrame, metric: str = "mean_mpa"):
 
 
 # ---------------------------------------------------------------------------------- the study
-def run(raw_dir=RAW, out_dir=PROCESSED, specimen: str = SPECIMEN, positions=POSITIONS, mc_positions=MC_POSITIONS,
-        n_draws: int = 200, seed: int = 0, E_values=E_VALUES, nu_values=NU_VALUES, method: str = "ray",
-        mc_methods=MC_METHODS, with_table_c: bool = True) -> dict:
-    """Compute and save every table of notebook 05 (names prefixed ``05_``).
+DEFAULTS = {"specimen": SPECIMEN, "positions": list(POSITIONS), "mc_positions": list(MC_POSITIONS),
+            "n_draws": 200, "seed": 0, "E_values": list(E_VALUES), "nu_values": list(NU_VALUES),
+            "method": "ray", "mc_methods": list(MC_METHODS), "with_table_c": True}
+
+
+def build(raw_dir=RAW, params=None) -> StudyTables:
+    """Every table of notebook 05 (names prefixed ``05_``) as :class:`~pfdea.aims.tables.StudyTables`.
+
+    Parameters
+    ----------
+    raw_dir : path
+        Holds ``specimens/<specimen>/``.
+    params : dict, optional
+        Keys of :data:`DEFAULTS`: ``specimen, positions, mc_positions, n_draws, seed, E_values,
+        nu_values, method, mc_methods, with_table_c``.
 
     Returns
     -------
-    dict of str -> DataFrame
+    StudyTables
         ``05_material_sweep, 05_linearity_E, 05_poisson_effect, 05_model_variants,
         05_kinematic_mc, 05_kinematic_bands, 05_ratio_bands, 05_pose_sensitivity,
         05_displacement_sensitivity, 05_published_comparison, 05_table_c`` (pfdea's Appendix C
@@ -924,14 +933,16 @@ def run(raw_dir=RAW, out_dir=PROCESSED, specimen: str = SPECIMEN, positions=POSI
 
     Examples
     --------
-    >>> import tempfile
-    >>> from pfdea.phantom import write_specimens
-    >>> raw = tempfile.mkdtemp(); _ = write_specimens(raw, numbers=(1,), edge_mm=2.0)
-    >>> t = run(raw, tempfile.mkdtemp(), positions=["30_neutral"], mc_positions=["30_neutral"], n_draws=3,
-    ...         E_values=[1, 2], nu_values=[0.42], with_table_c=False)
+    >>> from pfdea.synth.example import example_raw_dir
+    >>> t = build(example_raw_dir(), {"positions": ["30_neutral"], "mc_positions": ["30_neutral"], "n_draws": 3,
+    ...                               "E_values": [1, 2], "nu_values": [0.42], "with_table_c": False})
     >>> sorted(t)[:2]
     ['05_displacement_sensitivity', '05_kinematic_bands']
     """
+    p = merge_parameters(DEFAULTS, params, "sensitivity.build")
+    specimen, positions, mc_positions = p["specimen"], p["positions"], p["mc_positions"]
+    n_draws, seed, E_values, nu_values = p["n_draws"], p["seed"], p["E_values"], p["nu_values"]
+    method, mc_methods = p["method"], list(p["mc_methods"])
     model = load_specimen(raw_dir, specimen)
     poses = position_poses(model, positions)
     mc_poses = position_poses(model, mc_positions)
@@ -951,26 +962,30 @@ def run(raw_dir=RAW, out_dir=PROCESSED, specimen: str = SPECIMEN, positions=POSI
         lin, poi, disp[disp.method == mc_methods[0]],
         band[(band.scenario == "upper") & (band.method == mc_methods[0])],
         ratios[(ratios.scenario == "upper") & (ratios.method == mc_methods[0])])
-    tables["05_table_c"] = table_c(raw_dir, method=method, progress=True) if with_table_c else pd.DataFrame()
+    tables["05_table_c"] = table_c(raw_dir, method=method, progress=True) if p["with_table_c"] else pd.DataFrame()
     parameters = {"specimen": specimen, "positions": list(positions), "mc_positions": list(mc_positions),
                   "n_draws": n_draws, "seed": seed, "E_values": [float(e) for e in E_values],
                   "nu_values": [float(v) for v in nu_values], "method": method, "mc_methods": list(mc_methods)}
-    save_tables(tables, parameters, [model.path], out_dir)
-    return tables
+    return study_tables(tables, parameters, [model.path])
 
 
-def save_tables(tables: dict, parameters: dict, inputs, out_dir=PROCESSED) -> list:
-    """Save each table with :func:`pfdea.provenance.save_table` (the DSX precision and base material
-    are added to the parameters); returns the CSV paths.
+def run(raw_dir=RAW, out_dir=PROCESSED, **params) -> dict:
+    """:func:`build` then :meth:`StudyTables.save` to ``out_dir``; returns the tables by name."""
+    st = build(raw_dir, params)
+    st.save(out_dir)
+    return dict(st.tables)
+
+
+def study_tables(tables: dict, parameters: dict, inputs) -> StudyTables:
+    """Appendix C's tables with their parameters (the DSX precision and base material are added)
+    and inputs; save them with :meth:`StudyTables.save`.
 
     Examples
     --------
-    >>> import tempfile, pandas as pd
-    >>> [p.name for p in save_tables({"05_demo": pd.DataFrame({"a": [1]})}, {}, [], tempfile.mkdtemp())]
-    ['05_demo.csv']
+    >>> import pandas as pd
+    >>> "dsx_precision" in study_tables({"05_demo": pd.DataFrame({"a": [1]})}, {}, []).parameters
+    True
     """
-    from pfdea.provenance import save_table
-
     params = {**parameters, "dsx_precision": DSX_PRECISION,
               "base_material": {"E": BASE_MATERIAL.E, "nu": BASE_MATERIAL.nu, "law": BASE_MATERIAL.law}}
-    return [save_table(df, name, params, inputs, out_dir=out_dir) for name, df in tables.items()]
+    return StudyTables("05_sensitivity", as_dataframes(tables), params, list(inputs))

@@ -17,7 +17,7 @@ How it is made
   to resemble Tables 5.2-5.3 (of many seeded candidate draws the one whose mean and SD are closest
   to the table is kept; WOMAC totals are the sums of the sub-scores, total ROM = flexion +
   extension ROM, BMI from height and weight).
-* **Knees**: the parametric knee of :mod:`pfdea.phantom` (``KneeShape`` varied per subject: size
+* **Knees**: the parametric knee of :mod:`pfdea.synth.specimens` (``KneeShape`` varied per subject: size
   with height, facet heights, thickness). OA knees have thinner cartilage and a near
   full-thickness superior-lateral patellar lesion (``superolateral_thinning`` 0.6-0.85), i.e.
   thinner and partly missing lateral-facet cartilage. Left knees are mirror images (x -> -x).
@@ -36,7 +36,7 @@ How it is made
   follows the phantom's patellofemoral kinematics: flexion about the femoral flexion axis
   (``patellar_flexion_ratio`` x knee flexion), femoral internal rotation swinging it across the
   groove, a tilt about its long axis, and a seating depth along its posterior direction: the
-  depth at which :func:`pfdea.phantom.pf_pose` carries its target force, plus a compression profile
+  depth at which :func:`pfdea.synth.specimens.pf_pose` carries its target force, plus a compression profile
   that rises and falls through the loading response (quadriceps load). Groups differ only in these
   kinematics and in geometry: OA subjects flex less, are more internally rotated early, more
   medially tilted, and their compression peaks earlier (25 % vs 50 % of the loading response).
@@ -58,7 +58,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from pfdea import frames as _frames
-from pfdea import phantom as _phantom
+from pfdea.synth import specimens as _phantom
 from pfdea.errors import InputError
 
 __all__ = ["Cohort", "Subject", "Trial", "cohort", "write_cohort", "subjects_table", "write_stl", "CONTROL_IDS",
@@ -389,7 +389,7 @@ def _small_rigid(rng, sigma_mm: float, sigma_deg: float) -> np.ndarray:
 # -------------------------------------------------------------------------------- kinematics
 def _patella_pose(shape, seat_axis, centre, long_axis, flexion_deg, internal_rotation_deg,
                   tilt_deg, depth_mm):
-    """T_femur_patella (right knee) with the kinematic model of :func:`pfdea.phantom.pf_pose`
+    """T_femur_patella (right knee) with the kinematic model of :func:`pfdea.synth.specimens.pf_pose`
     (femoral rotation Rz(-rot) after patellar flexion Rx(-ratio x flexion) about the flexion axis,
     seating depth along ``-seat_axis``) plus a tilt about the patella's long axis.
 
@@ -643,7 +643,7 @@ def write_cohort(out_dir, seed: int = 0, ids=None, cohort_obj: Cohort | None = N
     from pfdea import __version__
     _json(root / "phantom.json", {
         "synthetic": True,
-        "generator": "pfdea.phantom_cohort.write_cohort", "pfdea_version": __version__, "seed": c.seed,
+        "generator": "pfdea.synth.cohort.write_cohort", "pfdea_version": __version__, "seed": c.seed,
         "description": "Synthetic gait cohort (seed chapter 5): MR/CT/DSX stand-ins, not patient data.",
         "parameters": {"gait": GAIT, "frame_rate_hz": FRAME_RATE_HZ, "mr_edge_mm": MR_EDGE_MM,
                        "bone_edge_mm": BONE_EDGE_MM, "ct_bone_edge_mm": CT_BONE_EDGE_MM,

@@ -1,0 +1,3 @@
+from pfdea.bench import main
+
+main()
