@@ -15,7 +15,7 @@ __version__ = "0.1.0"
 _SUBMODULES = (
     # the toolkit (flat)
     "contact", "datasets", "errors", "facets", "frames", "layout", "mesh", "model", "paths", "provenance",
-    "raycast", "registration", "sensor", "stats", "testing", "thickness",
+    "raycast", "registration", "sensor", "stats", "testing", "thickness", "opensim", "equilibrium", "lesions",
     # families: the study, the synthetic data, figures and reports, benchmarks; the command line
     "aims", "synth", "viz", "bench", "cli",
 )

@@ -54,7 +54,7 @@ def data_path(*parts: str) -> Path:
     'table_4.1.csv'
     """
     root = resources.files("pfdea") / "data"
-    target = root.joinpath(*parts)
+    target = root.joinpath(*parts) if parts else root
     path = Path(str(target))
     if not path.exists():
         raise InputError(f"pfdea data: {'/'.join(parts)} is not shipped with this installation "
@@ -124,7 +124,7 @@ def _table_path(name: str):
     return key, path
 
 
-def _read_text(name: str) -> pd.DataFrame:
+def read_table_text(name: str) -> pd.DataFrame:
     """The CSV exactly as written, every cell a string (empty cells as empty strings)."""
     _, path = _table_path(name)
     return pd.read_csv(path, dtype=str, keep_default_na=False)
@@ -164,7 +164,7 @@ def dissertation_table(name: str) -> pd.DataFrame:
     (5.3, 1, '=')
     """
     key, _ = _table_path(name)
-    text = _read_text(key)
+    text = read_table_text(key)
     out = pd.DataFrame(index=text.index)
     for col in text.columns:
         s = text[col]
@@ -215,7 +215,7 @@ def printed_decimals(name: str, column: str) -> pd.Series:
     >>> printed_decimals("C", "p").tolist()
     [3, 3, 3, 3, 2, 3, 3, 3, 2]
     """
-    text = _read_text(name)
+    text = read_table_text(name)
     if column not in text.columns:
         raise InputError(f"printed_decimals: table {name!r} has no column {column!r}; columns are "
                          f"{', '.join(text.columns)}")

@@ -22,3 +22,9 @@ class InputError(PfdeaError, ValueError):
     ...     print(err)
     femur.stl: file is empty
     """
+
+
+class PfdeaWarning(UserWarning):
+    """Base class of pfdea's warnings: a result that may be wrong. The same text is kept in the
+    result object (a ``warnings``/``notes`` field) and in the provenance of tables saved from it,
+    so it is never lost with the console output."""

@@ -1,6 +1,6 @@
 """Rigid transforms, plane fits, registration-block frames, anatomical frames and joint angles.
 
-Conventions (see DESIGN.md): 4x4 homogeneous transforms, column vectors, ``p_to = T @ p_from``,
+Conventions (see docs/architecture.md): 4x4 homogeneous transforms, column vectors, ``p_to = T @ p_from``,
 named ``T_<to>_<from>``; millimetres and degrees in the public API.
 
 Anatomical frames ``T_world_body`` have, for right and left knees alike,

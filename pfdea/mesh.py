@@ -2,10 +2,16 @@
 
 Implements the mesh preparation of the dissertation (seed section 4.1.1.2 and Appendix B.1.1):
 
-* :func:`load` reads STL / PLY / OBJ into a :class:`trimesh.Trimesh` in millimetres, merges
-  duplicate vertices exactly as the seed's ``patchslim`` does (``unique(v, 'rows')``), removes
-  zero-area faces (counted, see :class:`LoadReport`) and refuses files that are empty, unreadable,
-  not a single triangle mesh, non-finite, or whose size says the units are wrong.
+* :func:`load` reads STL / PLY / OBJ into a :class:`trimesh.Trimesh` in millimetres (from mm, cm,
+  in or m), merges duplicate vertices exactly as the seed's ``patchslim`` does
+  (``unique(v, 'rows')``), removes zero-area faces and duplicated faces (counted, see
+  :class:`LoadReport`; duplicated faces also warn) and refuses files that are empty, unreadable,
+  not a single triangle mesh, non-finite, or whose size is implausible for the human knee body the
+  file name says it holds (naming the unit that would fit: cm, in, m).
+* :func:`diagnose` says what a surface is and what is wrong with it (a closed solid, a closed solid
+  with holes, an open sheet; duplicated faces, non-manifold edges) and which fix applies;
+  :func:`fill_holes` and :func:`remove_duplicate_faces` are those fixes.
+* :func:`check_cartilage_size` refuses a surface too small to be a knee cartilage.
 * :func:`remesh` turns a surface into near-uniform triangles of a target edge length (the seed used
   Hypermesh at 1 mm) and reports the achieved edge statistics (:class:`RemeshStats`).
 * :func:`fit_sphere`, :func:`split_femoral_cartilage` (sphere rule of B.1.1) and
@@ -18,13 +24,15 @@ Files on disk are only ever read.
 """
 from __future__ import annotations
 
+import re
+import warnings
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 import trimesh
 
-from pfdea.errors import InputError
+from pfdea.errors import InputError, PfdeaWarning
 
 __all__ = [
     "LoadReport",
@@ -36,20 +44,61 @@ __all__ = [
     "split_femoral_cartilage",
     "split_patellar_cartilage",
     "orient_away_from",
+    "check_mesh",
+    "MeshDiagnosis",
+    "MeshWarning",
+    "diagnose",
+    "boundary_loops",
+    "duplicate_faces",
+    "remove_duplicate_faces",
+    "fill_holes",
+    "check_cartilage_size",
+    "check_plausible_size",
+    "orientation_advice",
+    "guess_anatomy",
     "SUPPORTED_SUFFIXES",
     "UNIT_SCALE",
+    "PLAUSIBLE_EXTENT_MM",
+    "MIN_CARTILAGE_AREA_MM2",
+    "MIN_CARTILAGE_FACES",
 ]
 
 #: File types :func:`load` reads.
 SUPPORTED_SUFFIXES = (".stl", ".ply", ".obj")
 #: Millimetres per unit accepted by :func:`load`.
-UNIT_SCALE = {"mm": 1.0, "m": 1000.0}
+UNIT_SCALE = {"mm": 1.0, "cm": 10.0, "in": 25.4, "m": 1000.0}
+#: Plausible largest bounding-box extent (mm) of each human knee body, adult, from MR or CT
+#: (a segment of a long bone or the whole bone). A file whose size falls outside is refused by
+#: :func:`load` with the unit that would fit. Phantom and Lenhart 2015 sizes: patella 43-45,
+#: patellar cartilage 42-44, femoral cartilage 69-71, femur 126-138, tibia 110 mm.
+PLAUSIBLE_EXTENT_MM = {
+    "patella": (25.0, 80.0),
+    "patella_cartilage": (15.0, 70.0),
+    "femur": (40.0, 600.0),
+    "femur_cartilage": (30.0, 160.0),
+    "tibia": (40.0, 550.0),
+    "tibia_cartilage": (15.0, 110.0),
+    "knee": (5.0, 1000.0),  # any knee body (the name says none)
+}
 #: A face is degenerate when its area is below this fraction of the squared bounding-box diagonal.
 DEGENERATE_AREA_REL = 1e-12
 #: Largest bounding-box extent (mm) below which a file said to be in mm is taken to be in metres.
 MM_MIN_EXTENT = 1.0
 #: Largest bounding-box extent (in metres, as read) above which a file said to be in m is in mm.
 M_MAX_EXTENT = 2.0
+#: Default smallest cartilage surface (:func:`check_cartilage_size`): 100 mm^2 is a 10 x 10 mm patch,
+#: about a tenth of a human patellar articular surface (Lenhart 2015: 1418 mm^2).
+MIN_CARTILAGE_AREA_MM2 = 100.0
+#: Default fewest faces of a cartilage surface (:func:`check_cartilage_size`).
+MIN_CARTILAGE_FACES = 50
+#: A face is "two-sided" when a ray along +/- its normal meets another face of the same surface within
+#: this distance (mm): true of a closed cartilage solid (its other side lies a thickness away),
+#: false of an open articular sheet. Cartilage is at most ~7 mm thick.
+TWO_SIDED_MAX_MM = 10.0
+
+
+class MeshWarning(PfdeaWarning):
+    """A mesh was changed or may give wrong numbers (for example duplicated faces were removed)."""
 
 
 @dataclass(frozen=True)
@@ -61,7 +110,7 @@ class LoadReport:
     path : str
         The file read.
     units : str
-        Units the file was declared to be in (``"mm"`` or ``"m"``).
+        Units the file was declared to be in (``"mm"``, ``"cm"``, ``"in"`` or ``"m"``).
     scale : float
         Factor applied to the coordinates to get millimetres.
     n_vertices_read, n_faces_read : int
@@ -75,6 +124,15 @@ class LoadReport:
         Indices (in the file's face order) of the removed faces.
     is_watertight, is_winding_consistent : bool
         Properties of the cleaned mesh.
+    n_duplicate_faces_removed : int
+        Faces that repeated the three vertices of an earlier face (either winding), removed (a
+        :class:`MeshWarning` says so): they would count twice in area and contact force.
+    duplicate_faces : numpy.ndarray
+        Their indices, in the file's face order.
+    anatomy : str
+        The body the size was checked against (:data:`PLAUSIBLE_EXTENT_MM`), "" when not checked.
+    largest_extent_mm : float
+        Largest bounding-box extent of the result, mm.
     """
 
     path: str
@@ -87,11 +145,16 @@ class LoadReport:
     degenerate_faces: np.ndarray = field(repr=False)
     is_watertight: bool = False
     is_winding_consistent: bool = False
+    n_duplicate_faces_removed: int = 0
+    duplicate_faces: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=np.int64), repr=False)
+    anatomy: str = ""
+    largest_extent_mm: float = float("nan")
 
     def as_dict(self) -> dict:
-        """Plain-``dict`` form (JSON-friendly; the face indices become a list)."""
+        """Plain-``dict`` form (JSON-friendly; the face indices become lists)."""
         d = asdict(self)
         d["degenerate_faces"] = [int(i) for i in self.degenerate_faces]
+        d["duplicate_faces"] = [int(i) for i in self.duplicate_faces]
         return d
 
 
@@ -126,24 +189,139 @@ def _merge_exact(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, n
     return vertices[first[order]], rank[inverse][faces]
 
 
-def load(path, units: str = "mm", degenerate: str = "remove", return_report: bool = False):
+def guess_anatomy(name) -> str:
+    """The knee body a file name points to: a key of :data:`PLAUSIBLE_EXTENT_MM`.
+
+    ``patella``/``patellar``, ``femur``/``femoral``, ``tibia``/``tibial`` in the name (any case),
+    with ``_cartilage`` added when it says ``cartilage``; ``"knee"`` when it names none.
+
+    Examples
+    --------
+    >>> guess_anatomy("femur_cartilage.stl"), guess_anatomy("lenhart2015-R-patella-bone.stl"), guess_anatomy("a.ply")
+    ('femur_cartilage', 'patella', 'knee')
+    """
+    words = re.split(r"[^a-z]+", Path(str(name)).name.lower())
+    cartilage = "_cartilage" if any(w.startswith("cartilag") for w in words) else ""
+    for body, keys in (("patella", ("patella", "patellar")), ("femur", ("femur", "femoral")),
+                       ("tibia", ("tibia", "tibial"))):
+        if any(w in keys for w in words):
+            return body + cartilage
+    return "knee"
+
+
+def _unit_hint(extent_mm: float, declared: str, lo: float, hi: float) -> str:
+    """Which other unit would bring a largest extent into [lo, hi] mm, in words."""
+    raw = extent_mm / UNIT_SCALE[declared]
+    fits = [u for u in UNIT_SCALE if u != declared and lo <= raw * UNIT_SCALE[u] <= hi]
+    words = {"mm": "millimetres", "cm": "centimetres", "in": "inches", "m": "metres"}
+    if not fits:
+        return "no unit pfdea knows (mm, cm, in, m) makes it plausible: check the file's scale"
+    options = " or ".join(f"{words[u]} ({raw * UNIT_SCALE[u]:.4g} mm: units={u!r})" for u in fits)
+    return f"this looks like a file in {options}"
+
+
+def check_plausible_size(mesh, anatomy: str = "knee", name: str = "mesh", units: str = "mm") -> float:
+    """Refuse a mesh whose largest extent is implausible for the human knee body it should be.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh or float
+        The mesh in mm (or its largest bounding-box extent, mm).
+    anatomy : str
+        A key of :data:`PLAUSIBLE_EXTENT_MM` (``"patella"``, ``"femur_cartilage"``, ... or ``"knee"``).
+    name : str
+        What to call it in the message (the file).
+    units : str
+        The units the file was read in (named in the message).
+
+    Returns
+    -------
+    float
+        The largest extent (mm).
+
+    Raises
+    ------
+    InputError
+        Outside the range; the message names the unit that would fit (cm, in, m, mm).
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> check_plausible_size(trimesh.creation.box(extents=(40, 35, 20)), "patella")
+    40.0
+    >>> try:
+    ...     check_plausible_size(trimesh.creation.box(extents=(4.0, 3.5, 2.0)), "patella", "p.stl")
+    ... except ValueError as err:
+    ...     print(err)                                   # doctest: +ELLIPSIS
+    p.stl: largest extent 4 mm (read as mm) is implausible for a human patella (25-80 mm); this looks like a file in centimetres (40 mm: units='cm')...
+    """
+    if anatomy not in PLAUSIBLE_EXTENT_MM:
+        raise InputError(f"anatomy={anatomy!r}: use one of {sorted(PLAUSIBLE_EXTENT_MM)}")
+    if units not in UNIT_SCALE:
+        raise InputError(f"units={units!r}: use one of {sorted(UNIT_SCALE)}")
+    extent = float(np.ptp(check_mesh(mesh, name).vertices, axis=0).max()) if isinstance(mesh, trimesh.Trimesh) \
+        else float(mesh)
+    lo, hi = PLAUSIBLE_EXTENT_MM[anatomy]
+    if not lo <= extent <= hi:
+        body = "knee body" if anatomy == "knee" else anatomy.replace("_", " ")
+        raise InputError(
+            f"{name}: largest extent {extent:.4g} mm (read as {units}) is implausible for a human {body} "
+            f"({lo:g}-{hi:g} mm); {_unit_hint(extent, units, lo, hi)}. If the size is right, pass "
+            f"anatomy=None to pfdea.mesh.load"
+        )
+    return extent
+
+
+def duplicate_faces(mesh) -> np.ndarray:
+    """Indices of the faces that repeat the three vertices of an earlier face (either winding).
+
+    A duplicated face counts twice in a surface's area and in a contact's area and force.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> box = trimesh.creation.box()
+    >>> twice = trimesh.Trimesh(box.vertices, np.vstack([box.faces, box.faces[:3, ::-1]]), process=False)
+    >>> duplicate_faces(twice).tolist()
+    [12, 13, 14]
+    """
+    faces = np.asarray(mesh.faces if isinstance(mesh, trimesh.Trimesh) else mesh, dtype=np.int64)
+    if len(faces) == 0:
+        return np.zeros(0, dtype=np.int64)
+    _, first, inverse = np.unique(np.sort(faces, axis=1), axis=0, return_index=True, return_inverse=True)
+    return np.flatnonzero(first[inverse.reshape(-1)] != np.arange(len(faces)))
+
+
+def load(path, units: str = "mm", degenerate: str = "remove", return_report: bool = False,
+         anatomy: str | None = "auto", duplicates: str = "remove"):
     """Load an STL, PLY or OBJ surface as a :class:`trimesh.Trimesh` in millimetres.
 
     Duplicate vertices are merged exactly (the seed's ``patchslim``), zero-area faces are removed
-    (or refused, ``degenerate="error"``) and the result is checked for the usual mistakes.  The file
-    is never modified.  Face order follows the file, less the removed faces; vertex order follows
-    first occurrence.
+    (or refused, ``degenerate="error"``), duplicated faces are removed with a :class:`MeshWarning`
+    (or refused, ``duplicates="error"``), and the result is checked for the usual mistakes, its size
+    among them: a human patella, femur or tibia (the body is guessed from the file name, see
+    :func:`guess_anatomy`) has a known range of sizes (:data:`PLAUSIBLE_EXTENT_MM`), and a file
+    outside it is refused with the unit that would fit (a patella in centimetres reads 4 mm long).
+    The file is never modified. Face order follows the file, less the removed faces; vertex order
+    follows first occurrence.
 
     Parameters
     ----------
     path : str or pathlib.Path
-        The file to read (``.stl``, ``.ply`` or ``.obj``).
-    units : {"mm", "m"}
-        Units the file's coordinates are in; ``"m"`` multiplies them by 1000.
+        The file to read (``.stl``, ``.ply`` ASCII or binary, or ``.obj``).
+    units : {"mm", "cm", "in", "m"}
+        Units the file's coordinates are in; they are multiplied by :data:`UNIT_SCALE` (10, 25.4, 1000).
     degenerate : {"remove", "error"}
         What to do with zero-area faces: drop them (count in the report) or raise.
     return_report : bool
         Also return a :class:`LoadReport`.
+    anatomy : str or None
+        The body to check the size against (a key of :data:`PLAUSIBLE_EXTENT_MM`); ``"auto"``
+        (default) guesses it from the file name (``"knee"``, 5-1000 mm, when the name says none);
+        None skips the check.
+    duplicates : {"remove", "error"}
+        What to do with duplicated faces (the same three vertices as an earlier face): drop them
+        with a :class:`MeshWarning` (counted in the report) or raise.
 
     Returns
     -------
@@ -156,9 +334,10 @@ def load(path, units: str = "mm", degenerate: str = "remove", return_report: boo
     ------
     InputError
         Missing, empty or unreadable file; unsupported suffix; not a single triangle mesh; no faces;
-        NaN / inf coordinates; degenerate faces with ``degenerate="error"``; all faces degenerate;
-        a file declared in mm whose largest extent is below 1 mm (it is in metres) or declared in m
-        whose largest extent is above 2 m (it is in mm); unknown ``units``.
+        NaN / inf coordinates; degenerate or duplicated faces when told to raise; all faces
+        degenerate; a file declared in mm whose largest extent is below 1 mm (it is in metres) or
+        declared in m whose largest extent is above 2 m (it is in mm); a size implausible for the
+        body (the message names the unit that fits); unknown ``units`` or ``anatomy``.
 
     Examples
     --------
@@ -175,6 +354,11 @@ def load(path, units: str = "mm", degenerate: str = "remove", return_report: boo
         raise InputError(f"{path}: unknown units {units!r}; use one of {sorted(UNIT_SCALE)}")
     if degenerate not in ("remove", "error"):
         raise InputError(f"degenerate={degenerate!r}: use 'remove' or 'error'")
+    if duplicates not in ("remove", "error"):
+        raise InputError(f"duplicates={duplicates!r}: use 'remove' or 'error'")
+    body = guess_anatomy(path) if anatomy == "auto" else anatomy
+    if body is not None and body not in PLAUSIBLE_EXTENT_MM:
+        raise InputError(f"anatomy={anatomy!r}: use 'auto', None or one of {sorted(PLAUSIBLE_EXTENT_MM)}")
     if not path.exists():
         raise InputError(f"{path}: file not found")
     if not path.is_file():
@@ -222,8 +406,20 @@ def load(path, units: str = "mm", degenerate: str = "remove", return_report: boo
         )
     if len(degenerate_idx) == len(faces):
         raise InputError(f"{path}: all {len(faces)} faces are degenerate (zero area)")
-    keep = ~is_degenerate
-    mesh = trimesh.Trimesh(vertices=vertices, faces=faces[keep], process=False)
+    kept = np.flatnonzero(~is_degenerate)
+    if body is not None:
+        used = vertices[np.unique(faces[kept])]
+        check_plausible_size(float(np.ptp(used, axis=0).max()), body, str(path), units)
+    duplicate_idx = kept[duplicate_faces(faces[kept])]
+    if len(duplicate_idx):
+        message = (f"{path}: {len(duplicate_idx)} duplicated faces (the same three vertices as an earlier "
+                   f"face), first ones {duplicate_idx[:5].tolist()}; they would count twice in area, "
+                   f"contact area and force")
+        if duplicates == "error":
+            raise InputError(message + "; pass duplicates='remove' to drop them")
+        warnings.warn(message + ": removed", MeshWarning, stacklevel=2)
+        kept = np.setdiff1d(kept, duplicate_idx)
+    mesh = trimesh.Trimesh(vertices=vertices, faces=faces[kept], process=False)
     mesh.remove_unreferenced_vertices()
 
     report = LoadReport(
@@ -237,6 +433,10 @@ def load(path, units: str = "mm", degenerate: str = "remove", return_report: boo
         degenerate_faces=degenerate_idx,
         is_watertight=bool(mesh.is_watertight),
         is_winding_consistent=bool(mesh.is_winding_consistent),
+        n_duplicate_faces_removed=len(duplicate_idx),
+        duplicate_faces=duplicate_idx,
+        anatomy=body or "",
+        largest_extent_mm=float(np.ptp(mesh.vertices, axis=0).max()),
     )
     mesh.metadata["pfdea_load"] = report.as_dict()
     mesh.metadata["file_name"] = path.name
@@ -403,6 +603,416 @@ def remesh(mesh: trimesh.Trimesh, edge_mm: float, iterations: int = 10, return_s
 
 
 # --------------------------------------------------------------------------------------------
+# diagnosis and repair
+
+
+@dataclass(frozen=True)
+class MeshDiagnosis:
+    """What a surface is and what is wrong with it (:func:`diagnose`).
+
+    Attributes
+    ----------
+    shape : str
+        ``"closed"`` (watertight once duplicated faces are set aside), ``"closed_with_holes"`` (a
+        solid, both sides of the cartilage present, with a few boundary loops) or ``"open_sheet"``
+        (one-sided, such as the Lenhart articular sheets).
+    n_faces : int
+    area_mm2 : float
+        Area of the surface, duplicated faces counted once.
+    n_duplicate_faces : int
+        Faces that repeat an earlier face's three vertices (either winding).
+    n_nonmanifold_edges : int
+        Edges shared by more than two faces (duplicates set aside).
+    holes : tuple of dict
+        One per boundary loop, largest first: ``n_edges``, ``length_mm`` (perimeter) and
+        ``area_mm2`` (area of the fan that :func:`fill_holes` would put in it).
+    two_sided_fraction : float
+        Fraction of the sampled faces whose normal ray, one way or the other, meets another face of
+        the surface within :data:`TWO_SIDED_MAX_MM` (about 1 for a cartilage solid, about 0 for a
+        sheet); 1.0 for a closed surface (not measured).
+    is_winding_consistent : bool
+    problems : tuple of str
+        What is wrong, in words (empty when nothing is).
+    advice : str
+        The fix that applies, naming the function.
+    """
+
+    shape: str
+    n_faces: int
+    area_mm2: float
+    n_duplicate_faces: int
+    n_nonmanifold_edges: int
+    holes: tuple
+    two_sided_fraction: float
+    is_winding_consistent: bool
+    problems: tuple
+    advice: str
+
+    @property
+    def is_sheet(self) -> bool:
+        """An open, one-sided surface with nothing else wrong: usable whole as an articular surface."""
+        return self.shape == "open_sheet" and not self.problems
+
+
+def _edge_counts(faces: np.ndarray):
+    """Directed edges of ``faces`` and, for each, how many faces share its undirected edge."""
+    edges = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    _, inverse, counts = np.unique(np.sort(edges, axis=1), axis=0, return_inverse=True, return_counts=True)
+    return edges, counts[inverse.reshape(-1)]
+
+
+def boundary_loops(mesh) -> list:
+    """The boundary loops (holes or rims) of a surface, largest first.
+
+    Returns
+    -------
+    list of dict
+        ``vertices`` (vertex indices of the loop), ``edges`` (the directed boundary edges, as they
+        run in their faces), ``n_edges``, ``length_mm`` and ``area_mm2`` (area of the triangle fan
+        from the loop's centroid).
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> ball = trimesh.creation.icosphere(subdivisions=2, radius=20.0)
+    >>> holed = trimesh.Trimesh(ball.vertices, np.delete(ball.faces, [0, 100], axis=0), process=False)
+    >>> [loop["n_edges"] for loop in boundary_loops(holed)]
+    [3, 3]
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    mesh = check_mesh(mesh, "mesh")
+    faces = np.asarray(mesh.faces, dtype=np.int64)
+    edges, counts = _edge_counts(faces)
+    boundary = edges[counts == 1]
+    if len(boundary) == 0:
+        return []
+    n = len(mesh.vertices)
+    graph = coo_matrix((np.ones(len(boundary)), (boundary[:, 0], boundary[:, 1])), shape=(n, n))
+    _, label = connected_components(graph, directed=False)
+    edge_label = label[boundary[:, 0]]
+    v = np.asarray(mesh.vertices)
+    loops = []
+    for lab in np.unique(edge_label):
+        e = boundary[edge_label == lab]
+        verts = np.unique(e)
+        c = v[verts].mean(axis=0)
+        a, b = v[e[:, 0]] - c, v[e[:, 1]] - c
+        loops.append({"vertices": verts, "edges": e, "n_edges": len(e),
+                      "length_mm": float(np.linalg.norm(v[e[:, 1]] - v[e[:, 0]], axis=1).sum()),
+                      "area_mm2": float(0.5 * np.linalg.norm(np.cross(a, b), axis=1).sum())})
+    loops.sort(key=lambda d: (-d["n_edges"], -d["length_mm"]))
+    return loops
+
+
+def _two_sided_fraction(mesh: trimesh.Trimesh, max_mm: float = TWO_SIDED_MAX_MM, n_sample: int = 2000) -> float:
+    """Fraction of (sampled) faces whose +n or -n ray meets a non-adjacent face within ``max_mm``."""
+    from pfdea.thickness import first_ray_hit
+
+    n = len(mesh.faces)
+    idx = np.arange(n) if n <= n_sample else np.sort(np.random.default_rng(0).choice(n, n_sample, replace=False))
+    centres = mesh.triangles_center[idx]
+    normals = mesh.face_normals[idx]
+    ok = np.linalg.norm(normals, axis=1) > 0.5
+    idx, centres, normals = idx[ok], centres[ok], normals[ok]
+    if len(idx) == 0:
+        return 0.0
+    eps = 1e-6 * max(1.0, float(mesh.scale))
+    faces = np.asarray(mesh.faces)
+    hit = np.zeros(len(idx), dtype=bool)
+    for sign in (1.0, -1.0):
+        d = sign * normals
+        t, tri = first_ray_hit(mesh, centres + eps * d, d, max_distance=float(max_mm))
+        found = np.isfinite(t) & (tri >= 0)
+        shares = (faces[np.where(found, tri, 0)][:, :, None] == faces[idx][:, None, :]).any(axis=(1, 2))
+        hit |= found & ~shares
+    return float(hit.mean())
+
+
+def diagnose(mesh, name: str = "mesh") -> MeshDiagnosis:
+    """Say what a cartilage (or bone) surface is and what, if anything, is wrong with it.
+
+    A surface that is not watertight is either an **open sheet** (one-sided: an articular surface
+    on its own, like the Lenhart 2015 files) or a **closed solid with holes** (both sides of the
+    cartilage are there, a few faces are missing). They need different fixes, so they are told
+    apart by geometry: from a face of a solid, a ray along the normal one way or the other meets the
+    cartilage's other side within a few mm; from a sheet it meets nothing (see
+    :attr:`MeshDiagnosis.two_sided_fraction`). Duplicated faces (which also break watertightness)
+    and non-manifold edges are counted first.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Surface in mm.
+    name : str
+        What to call it in :attr:`MeshDiagnosis.problems` and ``advice``.
+
+    Returns
+    -------
+    MeshDiagnosis
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> from pfdea.mesh import diagnose
+    >>> outer = trimesh.creation.icosphere(subdivisions=3, radius=22.0)
+    >>> inner = trimesh.creation.icosphere(subdivisions=3, radius=20.0)
+    >>> solid = trimesh.util.concatenate([outer, inner])          # a 2 mm cartilage shell
+    >>> holed = trimesh.Trimesh(solid.vertices, np.delete(solid.faces, [5, 900], axis=0), process=False)
+    >>> d = diagnose(holed, "femur_cartilage")
+    >>> d.shape, [h["n_edges"] for h in d.holes]
+    ('closed_with_holes', [3, 3])
+    >>> print(d.advice)      # doctest: +ELLIPSIS
+    femur_cartilage: fill the 2 holes with pfdea.mesh.fill_holes(mesh) ...
+    """
+    mesh = check_mesh(mesh, name)
+    dup = duplicate_faces(mesh)
+    clean = mesh if len(dup) == 0 else trimesh.Trimesh(
+        mesh.vertices, np.delete(np.asarray(mesh.faces), dup, axis=0), process=False)
+    edges, counts = _edge_counts(np.asarray(clean.faces, dtype=np.int64))
+    n_nonmanifold = len(np.unique(np.sort(edges[counts > 2], axis=1), axis=0)) if (counts > 2).any() else 0
+    loops = boundary_loops(clean) if (counts == 1).any() else []
+    holes = tuple({k: loop[k] for k in ("n_edges", "length_mm", "area_mm2")} for loop in loops)
+    if not holes and n_nonmanifold == 0:
+        shape, two_sided = "closed", 1.0
+    else:
+        two_sided = _two_sided_fraction(clean)
+        shape = "closed_with_holes" if two_sided >= 0.5 else "open_sheet"
+        if shape == "open_sheet" and not holes:
+            shape = "closed"  # non-manifold but without a free edge: a (damaged) closed surface
+    problems, fixes = [], []
+    if len(dup):
+        problems.append(f"{len(dup)} duplicated faces (the same three vertices as an earlier face; "
+                        f"they count twice in area and contact force)")
+        fixes.append(f"remove the {len(dup)} duplicated faces with pfdea.mesh.remove_duplicate_faces(mesh) "
+                     f"(pfdea.mesh.load removes them from files)")
+    if n_nonmanifold:
+        problems.append(f"{n_nonmanifold} non-manifold edges (shared by more than two faces)")
+        fixes.append("repair the non-manifold edges in a mesh editor (MeshLab: 'Repair non manifold "
+                     "edges') and export it again")
+    if shape == "closed_with_holes":
+        sizes = ", ".join(str(h["n_edges"]) for h in holes[:8]) + (", ..." if len(holes) > 8 else "")
+        total = sum(h["area_mm2"] for h in holes)
+        problems.append(f"a closed cartilage solid (both sides present, {100 * two_sided:.0f}% of faces "
+                        f"face another within {TWO_SIDED_MAX_MM:g} mm) with {len(holes)} "
+                        f"hole{'s' if len(holes) != 1 else ''} (boundary loops of {sizes} edges, "
+                        f"{total:.3g} mm^2 in all), not an open articular sheet")
+        fixes.append(f"fill the {len(holes)} hole{'s' if len(holes) != 1 else ''} with "
+                     f"pfdea.mesh.fill_holes(mesh) and split it as a solid (or pass sheet=False to split "
+                     f"it with its holes); orienting it (orient_away_from) cannot help, it has two sides")
+    if fixes:
+        advice = f"{name}: " + "; then ".join(fixes)
+    elif shape == "open_sheet":
+        advice = (f"{name}: an open articular sheet ({len(holes)} boundary loop"
+                  f"{'s' if len(holes) != 1 else ''}): use it whole as the articular surface; "
+                  f"pfdea.mesh.orient_away_from(mesh, bone) points its normals out of the cartilage")
+    else:
+        advice = f"{name}: a closed surface; nothing to fix"
+    return MeshDiagnosis(shape=shape, n_faces=len(mesh.faces), area_mm2=float(clean.area),
+                         n_duplicate_faces=len(dup), n_nonmanifold_edges=n_nonmanifold,
+                         holes=holes, two_sided_fraction=float(two_sided),
+                         is_winding_consistent=bool(clean.is_winding_consistent),
+                         problems=tuple(problems), advice=advice)
+
+
+def orientation_advice(mesh, name: str = "articular", bone_name: str = "bone") -> str:
+    """The fix for an articular surface whose normals point into the cartilage, by what it really is.
+
+    Flipping (:func:`orient_away_from`) fixes an inside-out sheet, but not a closed cartilage solid
+    (its two sides point opposite ways whichever way it is flipped), a solid with holes taken for a
+    sheet, or a surface with duplicated faces; for those the advice names the fix that applies.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> sheet = trimesh.creation.icosphere(subdivisions=3, radius=22.0)   # one-sided, closed around a bone
+    >>> orientation_advice(sheet)
+    'the surface is inside out: fix it with pfdea.mesh.orient_away_from(articular, bone)'
+    """
+    mesh = check_mesh(mesh, name)
+    d = diagnose(mesh, name)
+    if d.problems:
+        return "; ".join(d.problems) + f". Fix: {d.advice.split(': ', 1)[1]}"
+    if d.shape == "closed" and _two_sided_fraction(mesh) >= 0.5:
+        return (f"{name} is a closed cartilage solid (both of its sides), not an articular surface: split it "
+                f"first with pfdea.mesh.split_femoral_cartilage or split_patellar_cartilage")
+    return f"the surface is inside out: fix it with pfdea.mesh.orient_away_from({name}, {bone_name})"
+
+
+def remove_duplicate_faces(mesh) -> trimesh.Trimesh:
+    """Copy of a surface without its duplicated faces (the first of each set is kept).
+
+    ``metadata["pfdea_parent_faces"]`` gives the kept faces' indices in ``mesh``.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> box = trimesh.creation.box()
+    >>> twice = trimesh.Trimesh(box.vertices, np.vstack([box.faces, box.faces]), process=False)
+    >>> fixed = remove_duplicate_faces(twice)
+    >>> len(fixed.faces), fixed.is_watertight
+    (12, True)
+    """
+    mesh = check_mesh(mesh, "mesh")
+    keep = np.setdiff1d(np.arange(len(mesh.faces)), duplicate_faces(mesh))
+    out = trimesh.Trimesh(vertices=mesh.vertices.copy(), faces=np.asarray(mesh.faces)[keep], process=False)
+    out.metadata.update({k: v for k, v in mesh.metadata.items() if k == "file_name"})
+    out.metadata["pfdea_parent_faces"] = keep
+    return out
+
+
+def _simple_cycles(edges: np.ndarray) -> list:
+    """Split directed boundary edges (each running as in its face) into simple cycles.
+
+    A hole whose rim touches itself at a vertex (three faces cut from around a fourth) is one
+    boundary loop but two cycles; a fan per simple cycle keeps every edge manifold.
+    """
+    out: dict = {}
+    for i, u in enumerate(edges[:, 0].tolist()):
+        out.setdefault(u, []).append(i)
+    used = np.zeros(len(edges), dtype=bool)
+    cycles = []
+    for start in range(len(edges)):
+        if used[start]:
+            continue
+        used[start] = True
+        path, pos, v = [start], {int(edges[start, 0]): 0}, int(edges[start, 1])
+        while path:
+            if v in pos:  # back on the path: cut off the cycle that starts at v
+                k = pos[v]
+                cycle = path[k:]
+                cycles.append(edges[cycle])
+                for e in cycle:
+                    pos.pop(int(edges[e, 0]), None)
+                path = path[:k]
+                continue
+            nxt = next((i for i in out.get(v, ()) if not used[i]), None)
+            if nxt is None:
+                break  # an open chain (winding could not be made consistent): left open
+            used[nxt] = True
+            pos[v] = len(path)
+            path.append(nxt)
+            v = int(edges[nxt, 1])
+    return cycles
+
+
+def fill_holes(mesh, max_edges: int | None = 200) -> trimesh.Trimesh:
+    """Copy of a surface with its holes closed by triangle fans (a new vertex at each hole's centroid).
+
+    Each new triangle runs against its boundary edge's direction in the neighbouring face, so a
+    consistently wound solid stays consistently wound (an inconsistently wound one is made
+    consistent first); a hole whose rim touches itself gets one fan per simple cycle. Meant for the few small holes of a closed
+    cartilage solid (:func:`diagnose`); the rim of an open sheet is no hole, so loops of more than
+    ``max_edges`` edges are left open.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    max_edges : int or None
+        Largest loop filled (None: every loop).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        ``metadata["pfdea_filled_holes"]`` is the number of loops filled; the original faces come
+        first, in their order.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> ball = trimesh.creation.icosphere(subdivisions=2, radius=20.0)
+    >>> holed = trimesh.Trimesh(ball.vertices, np.delete(ball.faces, [0, 1, 2, 100], axis=0), process=False)
+    >>> fixed = fill_holes(holed)
+    >>> fixed.is_watertight, fixed.metadata["pfdea_filled_holes"]
+    (True, 2)
+    """
+    mesh = check_mesh(mesh, "mesh")
+    if not mesh.is_winding_consistent:
+        mesh = _rewound(mesh)
+    vertices = [np.asarray(mesh.vertices, dtype=np.float64)]
+    faces = [np.asarray(mesh.faces, dtype=np.int64)]
+    n_vertices = len(vertices[0])
+    filled = 0
+    for loop in boundary_loops(mesh):
+        if max_edges is not None and loop["n_edges"] > max_edges:
+            continue
+        cycles = _simple_cycles(loop["edges"])
+        for e in cycles:
+            vertices.append(vertices[0][np.unique(e)].mean(axis=0)[None])
+            faces.append(np.column_stack([e[:, 1], e[:, 0], np.full(len(e), n_vertices)]))
+            n_vertices += 1
+        filled += bool(cycles)
+    out = trimesh.Trimesh(vertices=np.vstack(vertices), faces=np.vstack(faces), process=False)
+    out.metadata.update({k: v for k, v in mesh.metadata.items() if k == "file_name"})
+    out.metadata["pfdea_filled_holes"] = filled
+    return out
+
+
+def check_cartilage_size(surface, name: str = "cartilage", min_area_mm2: float = MIN_CARTILAGE_AREA_MM2,
+                         min_faces: int = MIN_CARTILAGE_FACES) -> trimesh.Trimesh:
+    """Refuse a surface too small to be a knee cartilage, or one with duplicated faces.
+
+    A contact on a 3-face "cartilage" gives a plausible-looking 0.6 mm^2 without comment; a human
+    patellar articular surface is about 1000-1500 mm^2 (Lenhart 2015: 1418 mm^2), a femoral one
+    several thousand. Duplicated faces would count twice in the contact area and force.
+
+    Parameters
+    ----------
+    surface : trimesh.Trimesh
+        Articular surface, mm.
+    name : str
+        What to call it in the message (``"patella"``, a file name).
+    min_area_mm2 : float
+        Smallest area accepted (default 100 mm^2, a 10 x 10 mm patch); 0 turns the check off
+        (small analytic test surfaces).
+    min_faces : int
+        Fewest faces accepted (default 50); 0 turns the check off.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        ``surface``, unchanged.
+
+    Raises
+    ------
+    InputError
+        Not a usable mesh, duplicated faces, fewer faces or less area than the minimum.
+
+    Examples
+    --------
+    >>> import trimesh
+    >>> sheet = trimesh.creation.icosphere(subdivisions=3, radius=20.0)
+    >>> len(check_cartilage_size(sheet, "patella").faces)
+    1280
+    >>> tiny = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]])
+    >>> try:
+    ...     check_cartilage_size(tiny, "patella")
+    ... except ValueError as err:
+    ...     print(err)                                   # doctest: +ELLIPSIS
+    patella: 1 faces and 0.5 mm^2 is too small for a knee cartilage (at least 50 faces and 100 mm^2 expected...
+    >>> len(check_cartilage_size(tiny, "patella", min_area_mm2=0, min_faces=0).faces)
+    1
+    """
+    surface = check_mesh(surface, name)
+    for label, value in (("min_area_mm2", min_area_mm2), ("min_faces", min_faces)):
+        if not _is_real(value) or not np.isfinite(value) or value < 0:
+            raise InputError(f"{label}={value!r}: must be a number >= 0")
+    dup = duplicate_faces(surface)
+    if len(dup):
+        raise InputError(f"{name}: {len(dup)} duplicated faces (the same three vertices as an earlier face, "
+                         f"first ones {dup[:5].tolist()}) would count twice in contact area and force; "
+                         f"remove them with pfdea.mesh.remove_duplicate_faces")
+    n, area = len(surface.faces), float(surface.area)
+    if n < min_faces or area < min_area_mm2:
+        raise InputError(f"{name}: {n} faces and {area:.3g} mm^2 is too small for a knee cartilage "
+                         f"(at least {min_faces} faces and {min_area_mm2:g} mm^2 expected; a human patellar "
+                         f"articular surface is about 1000-1500 mm^2). Check the file and its units; "
+                         f"for a small test surface pass min_area_mm2=0, min_faces=0")
+    return surface
+
+
+# --------------------------------------------------------------------------------------------
 # sphere fit and the articular / subchondral split (seed App. B.1.1)
 
 
@@ -499,10 +1109,22 @@ def _outward_solid(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
     return _flipped(out) if out.volume < 0 else out
 
 
-def _is_sheet(mesh: trimesh.Trimesh, sheet) -> bool:
-    if sheet is None:
-        return not mesh.is_watertight
-    return bool(sheet)
+def _is_sheet(mesh: trimesh.Trimesh, sheet, who: str) -> bool:
+    """Sheet or solid treatment; refuses, with the diagnosis and its fix, what is neither."""
+    if sheet is not None:
+        dup = duplicate_faces(mesh)
+        if len(dup):
+            raise InputError(f"{who}: {len(dup)} duplicated faces (they count twice in area and contact "
+                             f"force); remove them with pfdea.mesh.remove_duplicate_faces(mesh)")
+        return bool(sheet)
+    if mesh.is_watertight:
+        return False
+    d = diagnose(mesh, who)
+    if d.is_sheet:
+        return True
+    if not d.problems:
+        return False  # closed, e.g. only its winding is inconsistent (fixed by the split)
+    raise InputError(f"{who}: " + "; ".join(d.problems) + f". Fix: {d.advice.split(': ', 1)[1]}")
 
 
 def _orient_sheet(mesh: trimesh.Trimesh, outward_score: np.ndarray) -> trimesh.Trimesh:
@@ -525,23 +1147,32 @@ def split_femoral_cartilage(mesh: trimesh.Trimesh, sheet: bool | None = None):
     as the seed's code (``Center_to_IC_dotval < 0``).  A closed solid is first given outward normals,
     so the articular faces' normals point out of the cartilage, toward the patella.
 
-    An open sheet (``sheet=None`` and the mesh is not watertight, like the Lenhart femur) is taken
-    to be the articular surface already: it is returned whole, consistently wound and flipped, if
-    needed, so that (area-weighted) its normals point away from the fitted centre; the subchondral
-    surface is then ``None``.
+    An open sheet (``sheet=None``, not watertight and one-sided by :func:`diagnose`, like the
+    Lenhart femur) is taken to be the articular surface already: it is returned whole, consistently
+    wound and flipped, if needed, so that (area-weighted) its normals point away from the fitted
+    centre; the subchondral surface is then ``None``.
 
     Parameters
     ----------
     mesh : trimesh.Trimesh
         Femoral cartilage, mm.
     sheet : bool, optional
-        Force the sheet (True) or solid (False) treatment; default: sheet unless watertight.
+        Force the sheet (True) or solid (False) treatment. Default: a watertight mesh is a solid, a
+        one-sided open mesh a sheet, and anything else (a solid with holes, duplicated faces,
+        non-manifold edges) is refused with what is wrong and the fix (:func:`diagnose`).
 
     Returns
     -------
     articular : trimesh.Trimesh
         ``metadata["pfdea_parent_faces"]`` gives the face indices in ``mesh``.
     subchondral : trimesh.Trimesh or None
+
+    Raises
+    ------
+    InputError
+        Not a usable mesh; duplicated faces; with ``sheet=None`` a closed solid with holes or
+        non-manifold edges (the message gives the diagnosis and the fix, e.g. :func:`fill_holes`);
+        the rule leaves one side empty.
 
     Examples
     --------
@@ -557,7 +1188,7 @@ def split_femoral_cartilage(mesh: trimesh.Trimesh, sheet: bool | None = None):
     """
     mesh = check_mesh(mesh, "mesh")
     center, _ = fit_sphere(mesh.vertices)
-    if _is_sheet(mesh, sheet):
+    if _is_sheet(mesh, sheet, "split_femoral_cartilage(mesh)"):
         to_center = center - _incenters(mesh)
         score = -np.einsum("ij,ij->i", mesh.face_normals, to_center)  # > 0: points away from centre
         return _orient_sheet(mesh, score), None
@@ -592,7 +1223,8 @@ def split_patellar_cartilage(mesh: trimesh.Trimesh, axis, threshold: float = -0.
     patella frame ``-x``).  A closed solid is first given outward normals, so the articular normals
     point out of the cartilage, toward the femur.
 
-    An open sheet (``sheet=None`` and not watertight) is returned whole as the articular surface,
+    An open sheet (``sheet=None``, not watertight and one-sided by :func:`diagnose`) is returned
+    whole as the articular surface,
     consistently wound and flipped, if needed, so that its normals (area-weighted) point along
     ``axis``; the subchondral surface is ``None``.
 
@@ -605,12 +1237,19 @@ def split_patellar_cartilage(mesh: trimesh.Trimesh, axis, threshold: float = -0.
     threshold : float
         Cut on ``normal . axis`` (in (-1, 1)); default -0.3 as in the seed.
     sheet : bool, optional
-        Force the sheet (True) or solid (False) treatment; default: sheet unless watertight.
+        Force the sheet (True) or solid (False) treatment. Default: a watertight mesh is a solid, a
+        one-sided open mesh a sheet, and anything else (a solid with holes, duplicated faces,
+        non-manifold edges) is refused with what is wrong and the fix (:func:`diagnose`).
 
     Returns
     -------
     articular : trimesh.Trimesh
     subchondral : trimesh.Trimesh or None
+
+    Raises
+    ------
+    InputError
+        As :func:`split_femoral_cartilage`, and a bad ``axis`` or ``threshold``.
 
     Examples
     --------
@@ -625,7 +1264,7 @@ def split_patellar_cartilage(mesh: trimesh.Trimesh, axis, threshold: float = -0.
     a = _unit_axis(axis)
     if not _is_real(threshold) or not np.isfinite(threshold) or not -1.0 < threshold < 1.0:
         raise InputError(f"threshold={threshold!r}: must be a number in (-1, 1)")
-    if _is_sheet(mesh, sheet):
+    if _is_sheet(mesh, sheet, "split_patellar_cartilage(mesh)"):
         return _orient_sheet(mesh, mesh.face_normals @ a), None
     solid = _outward_solid(mesh)
     component = solid.face_normals @ a
@@ -659,6 +1298,12 @@ def orient_away_from(mesh: trimesh.Trimesh, body) -> trimesh.Trimesh:
     trimesh.Trimesh
         Oriented copy; the input is not modified.
 
+    Raises
+    ------
+    InputError
+        A surface that flipping cannot orient: a closed cartilage solid (with or without holes;
+        split it first) or one with duplicated faces (see :func:`diagnose`).
+
     Examples
     --------
     >>> import trimesh
@@ -683,5 +1328,12 @@ def orient_away_from(mesh: trimesh.Trimesh, body) -> trimesh.Trimesh:
         from scipy.spatial import cKDTree
 
         q = pts[cKDTree(pts).query(centres)[1]]
+    d = diagnose(mesh, "orient_away_from(mesh)")
+    two_sided = _two_sided_fraction(mesh) if d.shape == "closed" else d.two_sided_fraction
+    if d.n_duplicate_faces or two_sided >= 0.5:
+        what = "; ".join(d.problems) or "a closed cartilage solid (both sides of the cartilage present)"
+        fix = d.advice.split(": ", 1)[1] if d.problems else \
+            "split it first with pfdea.mesh.split_femoral_cartilage or split_patellar_cartilage"
+        raise InputError(f"orient_away_from(mesh): {what}; flipping its normals cannot orient it. Fix: {fix}")
     score = np.einsum("ij,ij->i", mesh.face_normals, centres - q)
     return _orient_sheet(mesh, score)

@@ -1,5 +1,5 @@
 """The joint model: femur and patella (bone, articular cartilage with thickness, facet labels,
-landmarks) read from a specimen directory of the DESIGN data layout, and the experiment inputs
+landmarks) read from a specimen directory of the data layout (docs/architecture.md), and the experiment inputs
 of a position (digitised registration cubes, pressure film) turned into posed bodies.
 
 A specimen directory (``data/raw/specimens/<id>/``, the phantom writes the same)::

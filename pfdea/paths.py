@@ -20,22 +20,39 @@ REPORTS = ROOT / "reports"
 NOTEBOOKS = ROOT / "notebooks"
 
 
-def knee_geometry_dir() -> Path | None:
-    """Folder of the real Lenhart 2015 knee surfaces, or ``None`` when it is not present.
+def knee_geometry_dir() -> Path:
+    """Folder of the real Lenhart 2015 knee shipped with pfdea (surfaces and OpenSim JAM files).
 
-    Looks at ``$PFDEA_KNEE_GEOMETRY`` first, then ``../shared/data/knee-geometry/lenhart2015``
-    beside the repository. The files are read in place, never copied into the project.
+    The knee is package data, ``pfdea/data/lenhart2015`` (found with
+    :func:`pfdea.datasets.data_path`; ``data/raw/real/lenhart2015`` in the repository links there):
+    the four surfaces (binary STL, metres, body frames of ``lenhart2015.osim``), the model and the
+    JAM simulation files, with ``SOURCE.md`` and the licence. ``$PFDEA_KNEE_GEOMETRY``, when set,
+    names another folder laid out the same way, which is used instead.
+
+    Returns
+    -------
+    pathlib.Path
+
+    Raises
+    ------
+    InputError
+        ``$PFDEA_KNEE_GEOMETRY`` is set but holds no ``lenhart2015-R-patella-bone.stl``, or the
+        shipped copy is missing from this installation.
 
     Examples
     --------
     >>> d = knee_geometry_dir()
-    >>> d is None or (d / "lenhart2015-R-patella-bone.stl").exists()
-    True
+    >>> (d / "lenhart2015-R-patella-bone.stl").exists(), (d / "lenhart2015.osim").exists()
+    (True, True)
     """
+    from pfdea.datasets import data_path
+    from pfdea.errors import InputError
+
     env = os.environ.get("PFDEA_KNEE_GEOMETRY")
-    candidates = [Path(env)] if env else []
-    candidates.append(ROOT.parent / "shared" / "data" / "knee-geometry" / "lenhart2015")
-    for c in candidates:
-        if (c / "lenhart2015-R-patella-bone.stl").exists():
-            return c
-    return None
+    if env:
+        folder = Path(env)
+        if not (folder / "lenhart2015-R-patella-bone.stl").exists():
+            raise InputError(f"$PFDEA_KNEE_GEOMETRY={env!r}: no lenhart2015-R-patella-bone.stl in that folder; "
+                             f"unset the variable to use the knee shipped with pfdea")
+        return folder
+    return data_path("lenhart2015")

@@ -52,6 +52,7 @@ def save_table(
     parameters: Mapping | None = None,
     inputs: Iterable[str | Path] = (),
     out_dir: str | Path | None = None,
+    warnings: Iterable[str] = (),
 ) -> Path:
     """Write ``df`` to ``<out_dir>/<name>.csv`` and its provenance to ``<name>.json``.
 
@@ -67,6 +68,9 @@ def save_table(
         Input files; each is hashed. Folders are hashed file by file.
     out_dir : path, optional
         Defaults to ``data/processed``.
+    warnings : iterable of str
+        Warnings raised while the table was computed (a result that may be wrong); recorded under
+        ``"warnings"``.
 
     Returns
     -------
@@ -95,6 +99,7 @@ def save_table(
         "python": platform.python_version(),
         "parameters": dict(parameters or {}),
         "inputs_sha256": hashed,
+        "warnings": [str(w) for w in warnings],
         "rows": int(len(df)),
         "columns": [str(c) for c in df.columns],
     }

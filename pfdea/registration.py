@@ -10,16 +10,28 @@ Open3D is imported only when :func:`icp` runs; it needs the system library ``lib
 """
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import trimesh
 
-from pfdea.errors import InputError
-from pfdea.frames import _as_points, check_rigid, from_rt, nearest_rotation
+from pfdea import _checks
+from pfdea.errors import InputError, PfdeaWarning
+from pfdea.frames import check_rigid, from_rt, nearest_rotation
 
-__all__ = ["Registration", "landmark_transform", "icp", "match_mr_to_ct", "surface_distances"]
+__all__ = ["Registration", "RegistrationWarning", "landmark_transform", "icp", "match_mr_to_ct",
+           "surface_distances", "MAX_MEAN_ERROR_MM"]
+
+#: Default largest plausible mean surface error (mm) of an MR-to-CT bone registration: the seed's
+#: Table D.1 reports 0.45-1.36 mm for 22 bones; an ICP that ends farther off has matched the wrong
+#: shape or stopped in a wrong pose, whatever its fitness says.
+MAX_MEAN_ERROR_MM = 2.0
+
+
+class RegistrationWarning(PfdeaWarning):
+    """A registration ended with an implausibly large error for the surfaces given."""
 
 
 @dataclass(frozen=True)
@@ -37,6 +49,14 @@ class Registration:
         Fraction of the moving sample points within ``max_dist_mm`` of the fixed model at the end.
     n_points : int
         Number of moving sample points used for the fit and the errors.
+    max_mean_error_mm : float
+        The plausibility threshold the result was judged by (NaN when not judged).
+    plausible : bool
+        ``mean_error_mm <= max_mean_error_mm``. An implausible result also warns
+        (:class:`RegistrationWarning`); ``fitness`` alone can be 1.00 for unrelated shapes when
+        ``max_dist_mm`` is generous.
+    warnings : tuple of str
+        The warning messages issued for this result.
     """
 
     transform: np.ndarray
@@ -44,10 +64,13 @@ class Registration:
     rms_error_mm: float
     fitness: float
     n_points: int
+    max_mean_error_mm: float = float("nan")
+    plausible: bool = True
+    warnings: tuple = ()
 
 
 def _landmark_array(pts, name: str) -> np.ndarray:
-    p = _as_points(pts, name, min_points=3)
+    p = _checks.points(pts, name, min_points=3)
     centred = p - p.mean(axis=0)
     s = np.linalg.svd(centred, compute_uv=False)
     if s[0] < 1e-9 or s[1] / s[0] < 1e-6:
@@ -133,7 +156,7 @@ def surface_distances(points, fixed) -> np.ndarray:
     >>> surface_distances([[0, 0, 7.0], [0, 0, 4.0]], box).round(6)
     array([2., 1.])
     """
-    p = _as_points(points, "surface_distances(points)")
+    p = _checks.points(points, "surface_distances(points)")
     fixed = _check_model(fixed, "surface_distances(fixed)")
     if isinstance(fixed, trimesh.Trimesh):
         return np.asarray(trimesh.proximity.closest_point(fixed, p)[1], dtype=float)
@@ -154,7 +177,7 @@ def _open3d():
 
 def icp(moving, fixed, init=None, max_dist_mm: float = 2.0, method: str = "point_to_plane",
         max_iter: int = 200, n_samples: int = 20000, seed: int = 0,
-        tolerance: float = 1e-10) -> Registration:
+        tolerance: float = 1e-10, max_mean_error_mm: float = MAX_MEAN_ERROR_MM) -> Registration:
     """Iterative closest point registration of ``moving`` onto ``fixed`` (Open3D).
 
     Parameters
@@ -175,19 +198,31 @@ def icp(moving, fixed, init=None, max_dist_mm: float = 2.0, method: str = "point
         Points sampled on each mesh.
     seed : int
         Seed of the surface sampling (same seed, same result).
+    tolerance : float
+        Relative change of fitness and inlier RMSE below which ICP stops.
+    max_mean_error_mm : float
+        Plausibility threshold: a final mean surface error above it (default
+        :data:`MAX_MEAN_ERROR_MM`, 2 mm, above the worst of the seed's Table D.1) marks the result
+        ``plausible=False`` and warns (:class:`RegistrationWarning`); ``inf`` turns the check off.
 
     Returns
     -------
     Registration
         ``transform`` = ``T_fixed_moving`` (rounded to 1e-9 so that reruns are bit-identical
         despite Open3D's parallel sums); errors = closest-point distances of the moved moving
-        points to the fixed *surface* (see :func:`surface_distances`), over all points.
+        points to the fixed *surface* (see :func:`surface_distances`), over all points;
+        ``max_mean_error_mm``, ``plausible`` and ``warnings`` state the plausibility check.
 
     Raises
     ------
     InputError
         Bad models, a non-rigid ``init``, a bad parameter, or no moving point within
         ``max_dist_mm`` of the fixed model (the initial alignment is too poor).
+
+    Warns
+    -----
+    RegistrationWarning
+        The mean error exceeds ``max_mean_error_mm`` (unrelated shapes, a wrong start, wrong units).
 
     Examples
     --------
@@ -208,6 +243,9 @@ def icp(moving, fixed, init=None, max_dist_mm: float = 2.0, method: str = "point
         raise InputError(f"icp(method): {method!r} must be 'point_to_plane' or 'point_to_point'")
     if not (np.isfinite(max_dist_mm) and max_dist_mm > 0):
         raise InputError(f"icp(max_dist_mm): {max_dist_mm!r} must be a positive number of mm")
+    if not (isinstance(max_mean_error_mm, (int, float, np.integer, np.floating)) and max_mean_error_mm > 0):
+        raise InputError(f"icp(max_mean_error_mm): {max_mean_error_mm!r} must be a positive number of mm "
+                         f"(inf turns the plausibility check off)")
     for label, value in (("max_iter", max_iter), ("n_samples", n_samples)):
         if int(value) != value or value < 1:
             raise InputError(f"icp({label}): {value!r} must be a positive integer")
@@ -235,9 +273,23 @@ def icp(moving, fixed, init=None, max_dist_mm: float = 2.0, method: str = "point
                          "max_dist_mm")
     T = _stable_transform(np.asarray(result.transformation))
     d = surface_distances(src_pts @ T[:3, :3].T + T[:3, 3], fixed)
-    return Registration(transform=T, mean_error_mm=float(d.mean()),
+    mean = float(d.mean())
+    plausible = bool(mean <= max_mean_error_mm)
+    messages = ()
+    if not plausible:
+        within = float(np.mean(d <= max_dist_mm))
+        message = (f"icp: implausible registration: mean surface error {mean:.3g} mm exceeds "
+                   f"max_mean_error_mm={max_mean_error_mm:g} mm (fitness {result.fitness:.2f} counts "
+                   f"points within max_dist_mm={max_dist_mm:g} mm of the fixed sample points; "
+                   f"{100 * within:.0f}% of the points lie that close to the fixed surface); are these "
+                   f"the same bone, in the same units, from a close enough start (init)?")
+        messages = (message,)
+        warnings.warn(messages[0], RegistrationWarning, stacklevel=2)
+    return Registration(transform=T, mean_error_mm=mean,
                         rms_error_mm=float(np.sqrt(np.mean(d**2))),
-                        fitness=float(result.fitness), n_points=int(len(src_pts)))
+                        fitness=float(result.fitness), n_points=int(len(src_pts)),
+                        max_mean_error_mm=float(max_mean_error_mm), plausible=plausible,
+                        warnings=messages)
 
 
 def _stable_transform(T: np.ndarray) -> np.ndarray:
@@ -278,7 +330,7 @@ def match_mr_to_ct(mr_mesh, ct_mesh, mr_landmarks, ct_landmarks, max_dist_mm: fl
     mr_landmarks, ct_landmarks : dict or (N, 3) array_like
         Paired landmarks: dicts name -> [x, y, z] (the shared names are used) or arrays row by row.
     max_dist_mm, method, **icp_options
-        Passed to :func:`icp`.
+        Passed to :func:`icp` (``max_mean_error_mm`` among them: the plausibility threshold).
 
     Returns
     -------

@@ -36,7 +36,7 @@ def table_block(lines: list[str], title: str, length: int = 80) -> list[str]:
 
 
 def text(name: str) -> pd.DataFrame:
-    return datasets._read_text(name)
+    return datasets.read_table_text(name)
 
 
 # ---------------------------------------------------------------- loading, names, errors

@@ -1,5 +1,6 @@
 """pfdea.mesh: loading and its checks, remeshing quality, sphere fit, articular/subchondral split."""
 import hashlib
+import struct
 
 import numpy as np
 import pytest
@@ -8,11 +9,19 @@ from scipy.optimize import least_squares
 
 from pfdea.errors import InputError
 from pfdea.mesh import (
+    MeshWarning,
+    boundary_loops,
+    check_cartilage_size,
+    diagnose,
+    duplicate_faces,
     edge_stats,
+    fill_holes,
     fit_sphere,
     load,
     orient_away_from,
+    orientation_advice,
     remesh,
+    remove_duplicate_faces,
     split_femoral_cartilage,
     split_patellar_cartilage,
 )
@@ -303,3 +312,206 @@ def test_lenhart_files_load_in_mm_and_pass_as_articular_sheets():
     assert sub is None and np.allclose(art.face_normals, meshes["femur-cartilage"].face_normals)
     art, sub = split_patellar_cartilage(meshes["patella-cartilage"], axis=[-1, 0, 0])  # X anterior
     assert sub is None and np.allclose(art.face_normals, meshes["patella-cartilage"].face_normals)
+
+
+
+# ------------------------------------------------------------------ centimetres, inches, anatomy
+@pytest.mark.parametrize("name, anatomy, extents_mm, unit, factor, word", [
+    ("patella_bone.stl", "patella", (43.0, 35.0, 20.0), "cm", 10.0, "centimetres"),
+    ("patella_cartilage.stl", "patella_cartilage", (42.0, 30.0, 8.0), "in", 25.4, "inches"),
+    ("femur_bone.stl", "femur", (80.0, 54.0, 138.0), "cm", 10.0, "centimetres"),
+    ("lenhart2015-R-femur-cartilage.stl", "femur_cartilage", (69.0, 48.0, 66.0), "in", 25.4, "inches"),
+])
+def test_centimetres_and_inches_are_caught_and_converted(tmp_path, name, anatomy, extents_mm, unit, factor, word):
+    path = tmp_path / name
+    trimesh.creation.box(extents=np.array(extents_mm) / factor).export(path)  # the file is in cm / in
+    escaped = name.replace(".", r"\.")
+    with pytest.raises(InputError, match=escaped + r": largest extent .* mm \(read as mm\) is implausible for a "
+                                          r"human .*" + word + r" .*units='" + unit + "'"):
+        load(path)
+    mesh, rep = load(path, units=unit, return_report=True)
+    np.testing.assert_allclose(sorted(mesh.extents), sorted(extents_mm), rtol=1e-6)
+    assert rep.units == unit and rep.scale == factor and rep.largest_extent_mm == pytest.approx(max(extents_mm))
+    assert rep.anatomy == anatomy
+    assert load(path, anatomy=None).extents.max() == pytest.approx(max(extents_mm) / factor)  # check off
+
+
+def test_implausible_sizes_for_the_named_body(tmp_path):
+    big = tmp_path / "patella_bone.stl"
+    trimesh.creation.box(extents=(430.0, 350.0, 200.0)).export(big)  # 0.1 mm units: no unit fits
+    with pytest.raises(InputError, match=r"implausible for a human patella \(25-80 mm\); no unit pfdea knows"):
+        load(big)
+    box = tmp_path / "thing.stl"  # no body in the name: the wide knee range (5-1000 mm)
+    trimesh.creation.box(extents=(3.0, 2.0, 2.0)).export(box)
+    with pytest.raises(InputError, match="human knee body"):
+        load(box)
+    assert load(box, anatomy=None).extents.max() == pytest.approx(3.0)
+    with pytest.raises(InputError, match="anatomy="):
+        load(box, anatomy="elbow")
+
+
+# ------------------------------------------------------------------ PLY and OBJ written by hand
+OCTA_V = 20.0 * np.array([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1], [0, 0, -1]], dtype=float)
+OCTA_F = np.array([[0, 2, 4], [2, 1, 4], [1, 3, 4], [3, 0, 4], [2, 0, 5], [1, 2, 5], [3, 1, 5], [0, 3, 5]])
+
+
+def ply_ascii():
+    head = ("ply\nformat ascii 1.0\ncomment written by hand, like a scanner export\n"
+            f"element vertex {len(OCTA_V)}\nproperty float x\nproperty float y\nproperty float z\n"
+            f"element face {len(OCTA_F)}\nproperty list uchar int vertex_indices\nend_header\n")
+    return (head + "".join(f"{x:g} {y:g} {z:g}\n" for x, y, z in OCTA_V)
+            + "".join(f"3 {a} {b} {c}\n" for a, b, c in OCTA_F)).encode()
+
+
+def ply_binary():
+    head = ("ply\nformat binary_little_endian 1.0\n"
+            f"element vertex {len(OCTA_V)}\nproperty float x\nproperty float y\nproperty float z\n"
+            f"element face {len(OCTA_F)}\nproperty list uchar int vertex_indices\nend_header\n").encode()
+    body = b"".join(struct.pack("<3f", *v) for v in OCTA_V)
+    body += b"".join(struct.pack("<B3i", 3, *f) for f in OCTA_F)
+    return head + body
+
+
+def obj_text():
+    # comments, an object and a group name, normals, v//vn faces, a material line; two faces
+    # written as one quad (0, 2, 1, 3 around the equator is not planar, so quads use the top caps)
+    lines = ["# hand-written OBJ", "mtllib none.mtl", "o patella", "g bone"]
+    lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in OCTA_V]
+    lines += ["vn 0 0 1"]
+    lines += ["usemtl bone"] + [f"f {a + 1}//1 {b + 1}//1 {c + 1}//1" for a, b, c in OCTA_F]
+    return ("\n".join(lines) + "\n").encode()
+
+
+@pytest.mark.parametrize("suffix, data", [(".ply", ply_ascii()), (".ply", ply_binary()), (".obj", obj_text())],
+                         ids=["ply-ascii", "ply-binary", "obj"])
+def test_hand_written_ply_and_obj_load_like_stl(tmp_path, suffix, data):
+    path = tmp_path / f"patella_bone{suffix}"
+    path.write_bytes(data)
+    stl = tmp_path / "patella_bone.stl"
+    trimesh.Trimesh(OCTA_V, OCTA_F, process=False).export(stl)
+    mesh, rep = load(path, return_report=True)
+    ref = load(stl)
+    np.testing.assert_allclose(mesh.triangles, ref.triangles, atol=1e-5)  # same faces, same order and winding
+    np.testing.assert_allclose(mesh.vertices, OCTA_V, atol=1e-5)        # the file's vertex order
+    np.testing.assert_array_equal(mesh.faces, OCTA_F)
+    assert rep.is_watertight and rep.anatomy == "patella" and mesh.volume == pytest.approx(ref.volume, rel=1e-6)
+    assert mesh.volume > 0  # winding (outward normals) as written
+
+
+# ------------------------------------------------------------------ duplicated faces
+def test_duplicated_faces_are_counted_removed_and_refused(tmp_path):
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=20.0)
+    faces = np.vstack([ball.faces, ball.faces[[5, 17, 300]], ball.faces[[40]][:, ::-1]])  # 4 copies, one flipped
+    doubled = trimesh.Trimesh(ball.vertices, faces, process=False)
+    assert duplicate_faces(doubled).tolist() == [1280, 1281, 1282, 1283]
+    assert doubled.area == pytest.approx(ball.area + 4 * ball.area_faces[[5, 17, 300, 40]].mean(), rel=0.01)
+    path = tmp_path / "patella_bone.stl"
+    doubled.export(path)
+    with pytest.warns(MeshWarning, match=r"patella_bone\.stl: 4 duplicated faces .*count twice .*removed"):
+        mesh, rep = load(path, return_report=True)
+    assert rep.n_duplicate_faces_removed == 4 and rep.duplicate_faces.tolist() == [1280, 1281, 1282, 1283]
+    assert len(mesh.faces) == 1280 and mesh.is_watertight and mesh.area == pytest.approx(ball.area)
+    assert mesh.metadata["pfdea_load"]["n_duplicate_faces_removed"] == 4
+    with pytest.raises(InputError, match=r"4 duplicated faces.*duplicates='remove'"):
+        load(path, duplicates="error")
+    # in memory: diagnosed, and the split says which fix applies (not "inside out")
+    d = diagnose(doubled, "patella_cartilage")
+    assert d.n_duplicate_faces == 4 and d.shape == "closed" and "remove_duplicate_faces" in d.advice
+    with pytest.raises(InputError, match=r"4 duplicated faces.*remove_duplicate_faces") as err:
+        split_patellar_cartilage(doubled, axis=[0, 0, 1])
+    assert "orient_away_from" not in str(err.value)
+    with pytest.raises(InputError, match="4 duplicated faces"):
+        split_femoral_cartilage(doubled, sheet=False)
+    fixed = remove_duplicate_faces(doubled)
+    assert len(fixed.faces) == 1280 and fixed.is_watertight and diagnose(fixed).problems == ()
+
+
+# ------------------------------------------------------------------ holes: a solid is not a sheet
+def holed_shell(n_holes=3, seed=0):
+    shell = shell_cap()
+    outer, inner, _ = shell_parts(shell)
+    rng = np.random.default_rng(seed)
+    drop = np.r_[rng.choice(outer, n_holes - n_holes // 2, replace=False), rng.choice(inner, n_holes // 2, replace=False)]
+    return shell, trimesh.Trimesh(shell.vertices, np.delete(shell.faces, drop, axis=0), process=False), drop
+
+
+def test_closed_cartilage_with_holes_is_diagnosed_not_called_inside_out():
+    shell, holed, drop = holed_shell(3)
+    assert not holed.is_watertight
+    d = diagnose(holed, "femur_cartilage")
+    assert d.shape == "closed_with_holes" and not d.is_sheet and d.two_sided_fraction > 0.9
+    assert [h["n_edges"] for h in d.holes] == [3, 3, 3]
+    assert sum(h["area_mm2"] for h in d.holes) == pytest.approx(shell.area_faces[drop].sum(), rel=0.35)
+    for split in (lambda m: split_femoral_cartilage(m), lambda m: split_patellar_cartilage(m, axis=[0, 0, 1])):
+        with pytest.raises(InputError, match=r"closed cartilage solid .* with 3 holes \(boundary loops of 3, 3, 3 "
+                                             r"edges.*fill_holes") as err:
+            split(holed)
+        assert "inside out" not in str(err.value)
+    # orienting cannot fix it, and says so (the advice it used to get led back to the same error)
+    with pytest.raises(InputError, match=r"flipping its normals cannot orient it.*fill_holes"):
+        orient_away_from(holed, np.zeros((1, 3)))
+    # following the advice works: the filled solid splits like the intact one
+    filled = fill_holes(holed)
+    assert filled.is_watertight and filled.metadata["pfdea_filled_holes"] == 3
+    assert filled.volume == pytest.approx(shell.volume, rel=0.01)
+    art, sub = split_femoral_cartilage(filled)
+    art0, sub0 = split_femoral_cartilage(shell)
+    assert abs(art.area - art0.area) < 0.02 * art0.area and abs(sub.area - sub0.area) < 0.02 * sub0.area
+    # and sheet=False splits it as a solid, holes and all
+    art1, _ = split_femoral_cartilage(holed, sheet=False)
+    assert abs(art1.area - art0.area) < 0.02 * art0.area
+
+
+def test_fill_holes_pinched_hole_and_open_sheet_rim():
+    ball = trimesh.creation.icosphere(subdivisions=2, radius=20.0)
+    pinched = trimesh.Trimesh(ball.vertices, np.delete(ball.faces, [0, 1, 2], axis=0), process=False)
+    loops = boundary_loops(pinched)
+    assert len(loops) == 1 and loops[0]["n_edges"] == 9  # one hole whose rim touches itself
+    fixed = fill_holes(pinched)
+    assert fixed.is_watertight and fixed.is_winding_consistent
+    assert fixed.volume == pytest.approx(ball.volume, rel=0.01)
+    sheet = _hemisphere_sheet(radius=22.5)
+    (rim,) = boundary_loops(sheet)
+    assert rim["length_mm"] == pytest.approx(sheet.outline().length, rel=1e-9)  # trimesh's own outline
+    assert rim["n_edges"] == len(sheet.outline().entities[0].points) - 1
+    assert fill_holes(sheet, max_edges=10).metadata["pfdea_filled_holes"] == 0  # a rim is no hole
+    d = diagnose(sheet)
+    assert d.is_sheet and d.shape == "open_sheet" and d.two_sided_fraction < 0.05 and "orient_away_from" in d.advice
+
+
+# ------------------------------------------------------------------ too small to be a cartilage
+def test_check_cartilage_size():
+    tri = trimesh.Trimesh([[0, 0, 0], [1.2, 0, 0], [0, 1.0, 0], [1.2, 1.0, 0]], [[0, 1, 2], [1, 3, 2], [0, 2, 3]],
+                          process=False)  # 3 faces (one overlapping), ~1.8 mm^2
+    with pytest.raises(InputError, match=r"patella: 3 faces and 1\.8 mm\^2 is too small for a knee cartilage.*"
+                                         r"min_area_mm2=0, min_faces=0"):
+        check_cartilage_size(tri, "patella")
+    assert check_cartilage_size(tri, "patella", min_area_mm2=0, min_faces=0) is tri
+    sheet = _hemisphere_sheet(radius=15.0)  # ~1400 mm^2: the size of a patellar surface
+    assert check_cartilage_size(sheet) is sheet
+    with pytest.raises(InputError, match="too small"):
+        check_cartilage_size(sheet, min_area_mm2=5000)
+    doubled = trimesh.Trimesh(sheet.vertices, np.vstack([sheet.faces, sheet.faces[:2]]), process=False)
+    with pytest.raises(InputError, match=r"femur: 2 duplicated faces .* count twice in contact area and force"):
+        check_cartilage_size(doubled, "femur")
+    with pytest.raises(InputError, match="min_faces"):
+        check_cartilage_size(sheet, min_faces=-1)
+
+
+@pytest.mark.skipif(LENHART is None, reason="Lenhart 2015 knee not present")
+def test_lenhart_sheets_are_diagnosed_as_open_sheets():
+    for name in ("patella-cartilage", "femur-cartilage"):
+        mesh = load(LENHART / f"lenhart2015-R-{name}.stl", units="m")
+        d = diagnose(mesh, name)
+        assert d.is_sheet and len(d.holes) == 1 and d.n_duplicate_faces == 0 and d.two_sided_fraction < 0.05
+        check_cartilage_size(mesh, name)
+
+
+def test_orientation_advice_names_the_fix_that_applies():
+    shell, holed, _ = holed_shell(2)
+    assert "fill_holes" in orientation_advice(holed) and "orient_away_from(articular" not in orientation_advice(holed)
+    assert "split it first" in orientation_advice(shell)  # a whole closed solid given as "articular"
+    doubled = trimesh.Trimesh(shell.vertices, np.vstack([shell.faces, shell.faces[:2]]), process=False)
+    assert "remove_duplicate_faces" in orientation_advice(doubled)
+    sheet = _hemisphere_sheet(radius=22.5)
+    assert "orient_away_from(articular, bone)" in orientation_advice(sheet)

@@ -73,8 +73,8 @@ def test_thickness_fields_taper_and_medial():
 
 def test_poses_trends_and_force():
     s = ph.KneeShape.specimen(1)
-    c, n, a, t, _ = ph._patella_samples(s, 1.0)
-    lat = ph._femur_to_patella_local(s, c)[:, 0] > s.patella_ridge_u_mm
+    c, n, a, t, _ = ph.patella_samples(s, 1.0)
+    lat = ph.femur_to_patella_local(s, c)[:, 0] > s.patella_ridge_u_mm
 
     def facet(pos):
         _, p, F = ph.analytic_contact(s, ph.pf_pose(s, *pos)["T_femur_patella"], c, n, a, t)
@@ -125,7 +125,7 @@ def test_film_frame_properties():
 
 def test_written_layout_and_determinism(written, tmp_path):
     out, folders = written
-    ph._experiments.cache_clear()   # recompute: the second write must not reuse the first
+    ph.simulate_experiments.cache_clear()   # recompute: the second write must not reuse the first
     ph.write_specimens(tmp_path, seed=3, numbers=(2,), edge_mm=2.0)
     files = sorted(p.relative_to(out) for p in (out / "specimens" / "specimen_2").rglob("*") if p.is_file())
     files2 = sorted(p.relative_to(tmp_path) for p in (tmp_path / "specimens" / "specimen_2").rglob("*") if p.is_file())

@@ -195,7 +195,7 @@ def test_patella_pose_matches_phantom_pf_pose():
     lm = phantom.landmarks(shape)["patella"]
     for flexion, rotation in ((20.0, 0.0), (35.0, 4.0)):
         ref = phantom.pf_pose(shape, flexion, "neutral", perturb={"rotation": rotation})
-        mine = pc._patella_pose(shape, pc._seat_axis(shape), (lm["medial"] + lm["lateral"]) / 2,
+        mine = pc.patella_pose(shape, pc.seat_axis(shape), (lm["medial"] + lm["lateral"]) / 2,
                                 lm["superior"] - lm["inferior"], flexion, rotation, 0.0, ref["depth_mm"])
         np.testing.assert_allclose(mine, ref["T_femur_patella"], atol=1e-9)
 

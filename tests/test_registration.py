@@ -8,15 +8,21 @@ import doctest
 import numpy as np
 import pytest
 import trimesh
+from conftest import random_rigid
 from scipy.spatial.transform import Rotation
 
 from pfdea import frames, registration
+from pfdea.bench.kinematics import load_real_patella, patella_case
 from pfdea.errors import InputError
-from conftest import random_rigid
-from pfdea.bench_kinematics import load_real_patella, patella_case
-from pfdea.registration import Registration, icp, landmark_transform, match_mr_to_ct, surface_distances
-
-
+from pfdea.registration import (
+    MAX_MEAN_ERROR_MM,
+    Registration,
+    RegistrationWarning,
+    icp,
+    landmark_transform,
+    match_mr_to_ct,
+    surface_distances,
+)
 
 
 def ellipsoid():
@@ -169,6 +175,39 @@ def test_match_mr_to_ct_real_patella():
     true_err = surface_distances(frames.apply(T_true, sample), ct).mean()
     assert reg.mean_error_mm == pytest.approx(true_err, abs=0.01)
     assert 0.03 < reg.mean_error_mm < 0.1 and reg.fitness > 0.99
+
+
+# ------------------------------------------------------------------------- plausibility
+def test_icp_between_unrelated_shapes_is_flagged_whatever_its_fitness():
+    """A box matched onto an ellipsoid with a generous max_dist_mm: fitness 1.00, mean error ~9 mm."""
+    box = trimesh.creation.box(extents=(30.0, 60.0, 20.0))
+    with pytest.warns(RegistrationWarning, match=r"implausible registration: mean surface error .* exceeds "
+                                                 r"max_mean_error_mm=2 mm \(fitness 1\.00"):
+        reg = icp(box, ellipsoid(), max_dist_mm=30.0, n_samples=1500, max_iter=40)
+    assert reg.fitness > 0.99 and not reg.plausible and reg.max_mean_error_mm == MAX_MEAN_ERROR_MM == 2.0
+    assert reg.warnings and "implausible" in reg.warnings[0]
+    # the error it is judged by is the point-to-surface distance of the moved samples (checked with
+    # pfdea's own exact closest-point code, a second implementation)
+    from pfdea.thickness import closest_point_on_surface
+    moved = frames.apply(reg.transform, trimesh.sample.sample_surface(box, 1500, seed=0)[0])
+    independent = closest_point_on_surface(ellipsoid(), moved)[1].mean()
+    assert reg.mean_error_mm == pytest.approx(independent, rel=1e-6) and reg.mean_error_mm > 5.0
+    # the threshold is a parameter, stated in the result
+    import warnings
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RegistrationWarning)
+        lenient = icp(box, ellipsoid(), max_dist_mm=30.0, n_samples=1500, max_iter=40, max_mean_error_mm=np.inf)
+        assert lenient.plausible and lenient.warnings == () and lenient.max_mean_error_mm == np.inf
+        # a genuine match of the same shape is plausible at the default
+        T = frames.rotation("z", 3.0)
+        good = icp(ellipsoid().apply_transform(np.linalg.inv(T)), ellipsoid(), n_samples=1500)
+    assert good.plausible and good.mean_error_mm < 0.2 and good.warnings == ()
+    with pytest.raises(InputError, match="max_mean_error_mm"):
+        icp(box, ellipsoid(), max_mean_error_mm=0.0)
+    with pytest.warns(RegistrationWarning):  # match_mr_to_ct passes the threshold on
+        r = match_mr_to_ct(ellipsoid(), ellipsoid(), np.eye(3) * 10, np.eye(3) * 10, n_samples=1000,
+                           max_mean_error_mm=1e-6)
+    assert not r.plausible and r.max_mean_error_mm == 1e-6
 
 
 def test_docstring_examples_run():

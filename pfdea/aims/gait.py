@@ -925,10 +925,15 @@ def _map_frame(subject: CohortSubject) -> np.ndarray:
     return np.diag([-1.0, 1.0, 1.0, 1.0]) @ T if subject.side == "L" else T
 
 
-def plot_stress_grid(analysis: CohortAnalysis, ids=None, vmax: float | None = None, cmap="viridis"):
+def plot_stress_grid(analysis: CohortAnalysis, ids=None, vmax: float | None = None, cmap="viridis",
+                     percentile: float = 99.5):
     """Figure 5.3: trial-averaged patellar stress maps, one row per subject (controls first),
     one column per loading-response time point; articular surface seen from posterior in the
-    patellar facet frame, lateral to the right for every knee, superior up.
+    patellar facet frame, lateral to the right for every knee (left knees mirrored), superior up,
+    medial / lateral written on every map.
+
+    One colour scale for all panels, from 0 to ``vmax`` or, by default, to the ``percentile`` of
+    all loaded face values shown (the cap is written on the colour bar).
 
     Returns
     -------
@@ -936,31 +941,37 @@ def plot_stress_grid(analysis: CohortAnalysis, ids=None, vmax: float | None = No
     """
     import matplotlib.pyplot as plt
 
+    from pfdea.viz import style
     from pfdea.viz.plots import face_map
 
     ids = list(analysis.subjects.sort_values("group", key=lambda s: s.map(GROUPS.index), kind="stable").id
                if ids is None else ids)
     times = sorted(next(iter(analysis.maps.values())))
-    if vmax is None:
-        vmax = float(np.percentile(np.concatenate([v for sid in ids for v in analysis.maps[sid].values()]), 99.5))
-    fig, axes = plt.subplots(len(ids), len(times), figsize=(1.3 * len(times) + 1.0, 1.0 * len(ids)),
-                             squeeze=False, constrained_layout=True, dpi=80)
+    scale = style.color_scale([v for sid in ids for v in analysis.maps[sid].values()], percentile=percentile,
+                              vmax=vmax)
+    fig, axes = plt.subplots(len(ids), len(times), figsize=(1.3 * len(times) + 1.4, 1.05 * len(ids) + 0.4),
+                             squeeze=False, layout="constrained")
     mappable = None
     for i, sid in enumerate(ids):
         s = analysis.members[sid]
         surface, T = s.model.patella.cartilage.surface, _map_frame(s)
         for j, t in enumerate(times):
             ax = face_map(axes[i, j], surface, analysis.maps[sid][t], T_frame_world=T, axes=(0, 2),
-                          cmap=cmap, vmin=0.0, vmax=vmax, colorbar=False)
+                          cmap=cmap, colorbar=False, scale=scale)
             for coll in ax.collections:      # no hairline seams between faces (and a smaller PNG)
                 coll.set_antialiased(False)
             mappable = ax.collections[-1]
             ax.set_xticks([]), ax.set_yticks([])
+            ax.set_xlabel("")
+            ax.set_ylabel("")
+            style.orient(ax, *style.side_words(s.side, "lateral"), fontsize=5)
             if i == 0:
                 ax.set_title("HC" if t == 0 else f"{t:g} % LR", fontsize=9)
             if j == 0:
                 ax.set_ylabel(f"{sid} ({s.group.upper() if s.group == 'oa' else s.group}, {s.side})", fontsize=8)
-    fig.colorbar(mappable, ax=axes, shrink=0.4, label="contact stress (MPa)")
+    style.colorbar(fig, mappable, axes, scale, "contact stress", "MPa", shrink=0.4)
+    fig.supxlabel("patellar facet frame seen from posterior, superior up (mm; each panel fitted to its knee)",
+                  fontsize=7)
     return fig
 
 
@@ -977,7 +988,7 @@ def plot_group_curves(curves: pd.DataFrame, measures, titles=None, ylabel="MPa")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(measures), figsize=(4.2 * len(measures), 3.3), squeeze=False,
-                             constrained_layout=True)
+                             layout="constrained")
     for ax, measure, title in zip(axes[0], measures, titles or measures):
         for k, (group, colour) in enumerate(zip(GROUPS, ("tab:blue", "tab:red"))):
             g = curves[(curves.measure == measure) & (curves.group == group)].sort_values("time_pct")

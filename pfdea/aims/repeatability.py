@@ -148,7 +148,7 @@ def trial_kinematics(specimen_dir, positions=REPEAT_POSITIONS) -> pd.DataFrame:
     Parameters
     ----------
     specimen_dir : path
-        A specimen folder of the DESIGN data layout.
+        A specimen folder of the data layout (docs/architecture.md).
     positions : sequence of str or None
         Position folder names (default the four repeat positions); None for all.
 
@@ -161,8 +161,9 @@ def trial_kinematics(specimen_dir, positions=REPEAT_POSITIONS) -> pd.DataFrame:
 
     Examples
     --------
-    >>> kin = trial_kinematics(d)                                  # doctest: +SKIP
-    >>> kin.groupby(["joint", "kind"]).component.nunique().tolist()  # doctest: +SKIP
+    >>> from pfdea.synth.example import example_specimen_dir; d = example_specimen_dir()
+    >>> kin = trial_kinematics(d)
+    >>> kin.groupby(["joint", "kind"]).component.nunique().tolist()
     [3, 3, 3, 3]
     """
     from pfdea.model import posed_bodies
@@ -189,7 +190,8 @@ def truth_kinematics(specimen_dir, positions=REPEAT_POSITIONS) -> pd.DataFrame |
 
     Examples
     --------
-    >>> truth_kinematics(d).shape[1] == trial_kinematics(d).shape[1]   # doctest: +SKIP
+    >>> from pfdea.synth.example import example_specimen_dir; d = example_specimen_dir()
+    >>> truth_kinematics(d).shape[1] == trial_kinematics(d).shape[1]
     True
     """
     from pfdea.frames import from_row_major
@@ -269,7 +271,8 @@ def trial_facet_metrics(specimen_dir, positions=REPEAT_POSITIONS, threshold_mpa:
 
     Examples
     --------
-    >>> trial_facet_metrics(d).facet.unique().tolist()   # doctest: +SKIP
+    >>> from pfdea.synth.example import example_specimen_dir; d = example_specimen_dir()
+    >>> trial_facet_metrics(d).facet.unique().tolist()
     ['lateral', 'medial', 'total']
     """
     from pfdea.sensor import facet_metrics, read_iscan
@@ -362,7 +365,8 @@ def translation_sd_table(kinematics: pd.DataFrame) -> pd.DataFrame:
 
     Examples
     --------
-    >>> translation_sd_table(trial_kinematics(d)).columns.tolist()   # doctest: +SKIP
+    >>> from pfdea.synth.example import example_specimen_dir; d = example_specimen_dir()
+    >>> translation_sd_table(trial_kinematics(d)).columns.tolist()
     ['row_type', 'position', 'position_label', 'joint', 'direction', 'trial_sd_mm']
     """
     df = _kinematics_of(kinematics, "translation").rename(columns={"component": "direction"})
@@ -374,7 +378,8 @@ def rotation_sd_table(kinematics: pd.DataFrame) -> pd.DataFrame:
 
     Examples
     --------
-    >>> rotation_sd_table(trial_kinematics(d)).columns.tolist()   # doctest: +SKIP
+    >>> from pfdea.synth.example import example_specimen_dir; d = example_specimen_dir()
+    >>> rotation_sd_table(trial_kinematics(d)).columns.tolist()
     ['row_type', 'position', 'position_label', 'joint', 'rotation', 'trial_sd_deg']
     """
     df = _kinematics_of(kinematics, "rotation").rename(columns={"component": "rotation"})
@@ -401,7 +406,8 @@ def contact_sd_percent_table(facets: pd.DataFrame) -> pd.DataFrame:
 
     Examples
     --------
-    >>> contact_sd_percent_table(trial_facet_metrics(d)).columns.tolist()   # doctest: +SKIP
+    >>> from pfdea.synth.example import example_specimen_dir; d = example_specimen_dir()
+    >>> contact_sd_percent_table(trial_facet_metrics(d)).columns.tolist()
     ['row_type', 'position', 'position_label', 'facet', 'measure', 'sd_percent_of_mean']
     """
     long = _contact_long(facets)
@@ -515,7 +521,8 @@ def icc_table(kinematics: pd.DataFrame, facets: pd.DataFrame | None = None) -> p
 
     Examples
     --------
-    >>> icc_table(trial_kinematics(d)).group.unique().tolist()   # doctest: +SKIP
+    >>> from pfdea.synth.example import example_specimen_dir; d = example_specimen_dir()
+    >>> icc_table(trial_kinematics(d)).group.unique().tolist()
     ['patellofemoral translations', 'tibiofemoral translations', 'patellofemoral rotations', ...]
     """
     rows = []
@@ -646,7 +653,8 @@ def pressure_maps(specimen_dir, flexion: int = 15, alignments=("er5", "neutral",
 
     Examples
     --------
-    >>> sorted(pressure_maps(d))   # doctest: +SKIP
+    >>> from pfdea.synth.example import example_specimen_dir; d = example_specimen_dir()
+    >>> sorted(pressure_maps(d))
     ['er5', 'ir5', 'neutral']
     """
     from pfdea.sensor import read_iscan
@@ -661,9 +669,12 @@ def pressure_maps(specimen_dir, flexion: int = 15, alignments=("er5", "neutral",
     return out
 
 
-def plot_pressure_maps(maps: dict, flexion: int = 15):
-    """Figure 3.4: film maps side by side on one colour scale (row 0 superior; medial at the left
-    for a right knee).
+def plot_pressure_maps(maps: dict, flexion: int = 15, side: str = "R", percentile: float | None = None):
+    """Figure 3.4: film maps side by side on one colour scale (row 0 superior; film columns toward
+    the subject's right, so medial at the left for a right knee; the words are on each map).
+
+    The scale is chosen from these maps (the ``percentile`` of their loaded sensels, default
+    :data:`pfdea.viz.style.CAP_PERCENTILE`) and its cap is written on the colour bar.
 
     Returns
     -------
@@ -673,19 +684,28 @@ def plot_pressure_maps(maps: dict, flexion: int = 15):
     --------
     >>> import matplotlib; matplotlib.use("Agg")
     >>> fig = plot_pressure_maps({"neutral": np.eye(44)})
+    >>> fig.get_constrained_layout(), "← medial" in [t.get_text() for t in fig.axes[0].texts]
+    (True, True)
     """
     import matplotlib.pyplot as plt
 
+    from pfdea.viz import style
     from pfdea.viz.plots import sensor_map
 
     frames = {k: (v.pressure[0], v.spacing_mm) if hasattr(v, "pressure") else (np.asarray(v, float), (1.27, 1.27))
               for k, v in maps.items()}
-    vmax = max(float(p.max()) for p, _ in frames.values()) or 1.0
-    fig, axes = plt.subplots(1, len(frames), figsize=(4.2 * len(frames), 3.8), squeeze=False)
-    for ax, (alignment, (p, spacing)) in zip(axes[0], frames.items()):
-        sensor_map(ax, p, spacing_mm=spacing, vmax=vmax, colorbar=ax is axes[0][-1])
+    scale = style.color_scale([p for p, _ in frames.values()],
+                              percentile=style.CAP_PERCENTILE if percentile is None else percentile)
+    left, right = style.side_words(side, "right")
+    fig, axes = plt.subplots(1, len(frames), figsize=(3.6 * len(frames) + 1.2, 3.6), squeeze=False,
+                             layout="constrained")
+    for k, (ax, (alignment, (p, spacing))) in enumerate(zip(axes[0], frames.items())):
+        sensor_map(ax, p, spacing_mm=spacing, colorbar=False, scale=scale)
         ax.set_title(f"{flexion}° flexion, {_ALIGNMENT_WORDS.get(alignment, alignment)}")
-    fig.tight_layout()
+        if k:
+            ax.set_ylabel("")
+        style.orient(ax, left, right)
+    style.colorbar(fig, ax.images[0], axes[0], scale, "film pressure", "MPa")
     return fig
 
 
@@ -709,7 +729,7 @@ def plot_facets_vs_flexion(flex: pd.DataFrame):
 
     panels = (("area_mm2", "contact area (mm²)"), ("mean_mpa", "average pressure (MPa)"),
               ("peak_mpa", "peak pressure (MPa)"))
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, axes = plt.subplots(1, 3, figsize=(12, 3.6), layout="constrained")
     for ax, (metric, label) in zip(axes, panels):
         for facet, style in (("lateral", "o-"), ("medial", "s--")):
             f = flex[flex["facet"] == facet]
@@ -722,7 +742,6 @@ def plot_facets_vs_flexion(flex: pd.DataFrame):
         ax.set_xticks(sorted(flex["flexion_deg"].unique()))
         ax.grid(alpha=0.3)
     axes[0].legend()
-    fig.tight_layout()
     return fig
 
 
@@ -738,7 +757,8 @@ def threshold_sensitivity(specimen_dir, thresholds=(0.0, 0.035, FILM_THRESHOLD_M
 
     Examples
     --------
-    >>> threshold_sensitivity(d, (0.0, 0.05)).threshold_mpa.unique().tolist()   # doctest: +SKIP
+    >>> from pfdea.synth.example import example_specimen_dir; d = example_specimen_dir()
+    >>> threshold_sensitivity(d, (0.0, 0.05)).threshold_mpa.unique().tolist()
     [0.0, 0.05]
     """
     rows = []

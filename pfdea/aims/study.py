@@ -19,6 +19,7 @@ import importlib
 import time
 from pathlib import Path
 
+from pfdea.aims.tables import collect_warnings
 from pfdea.errors import InputError
 from pfdea.paths import PROCESSED, RAW
 
@@ -76,7 +77,9 @@ def run_all(raw: str | Path = RAW, out_dir: str | Path = PROCESSED, log=print) -
         t0 = time.perf_counter()
         log(f"{name} ...")
         module = importlib.import_module(f"pfdea.aims.{name}")
-        result = module.build(raw, None)
+        with collect_warnings() as notes:
+            result = module.build(raw, None)
+        result.notes.extend(n for n in notes if n not in result.notes)
         result.save(out_dir)
         tables.update(result.tables)
         log(f"  {name} done in {time.perf_counter() - t0:.0f} s")

@@ -14,6 +14,8 @@ Examples
 """
 from __future__ import annotations
 
+import contextlib
+import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,7 +24,7 @@ import pandas as pd
 
 from pfdea.errors import InputError
 
-__all__ = ["StudyTables", "merge_parameters"]
+__all__ = ["StudyTables", "merge_parameters", "collect_warnings"]
 
 
 @dataclass
@@ -41,6 +43,9 @@ class StudyTables(Mapping):
         Files and folders the tables were computed from; hashed into the provenance.
     decimals : int, optional
         Round numeric columns to this many decimals when saving (None: as computed).
+    notes : list of str
+        Warnings raised while the tables were computed (:func:`collect_warnings`); written to every
+        table's provenance.
     """
 
     name: str
@@ -67,7 +72,8 @@ class StudyTables(Mapping):
         out = {}
         for table, df in self.tables.items():
             frame = df.round(self.decimals) if self.decimals is not None else df
-            out[table] = save_table(frame, table, {"study": self.name, **self.parameters}, self.inputs, out_dir)
+            out[table] = save_table(frame, table, {"study": self.name, **self.parameters}, self.inputs, out_dir,
+                                    warnings=self.notes)
         return out
 
 
@@ -93,3 +99,27 @@ def as_dataframes(tables: Mapping) -> dict[str, pd.DataFrame]:
     if bad:
         raise InputError(f"StudyTables: {bad} are not DataFrames")
     return dict(tables)
+
+
+@contextlib.contextmanager
+def collect_warnings():
+    """Record the warnings raised inside the block (and show them as usual); yields the list of
+    their texts, de-duplicated in order, for :attr:`StudyTables.notes`.
+
+    Examples
+    --------
+    >>> import warnings
+    >>> with collect_warnings() as notes:
+    ...     warnings.warn("film has blank sensels", UserWarning)
+    >>> notes
+    ['UserWarning: film has blank sensels']
+    """
+    notes: list[str] = []
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("default")
+        yield notes
+    for w in caught:
+        text = f"{w.category.__name__}: {w.message}"
+        if text not in notes:
+            notes.append(text)
+        warnings.showwarning(w.message, w.category, w.filename, w.lineno)

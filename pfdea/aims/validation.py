@@ -1,7 +1,7 @@
 """Aim 2: building the joint model and validating its contact stresses against pressure film (seed ch. 4).
 
 The shared step is :func:`solve_position`: for one specimen position (a ``positions/<pos>/trial_<k>``
-folder of the DESIGN data layout) it poses the patella relative to the femur from the digitised
+folder of the data layout (docs/architecture.md)) it poses the patella relative to the femur from the digitised
 registration cubes and the same cubes in the MR frame (seed Eq. 4.5, :func:`pfdea.model.posed_bodies`),
 solves the DEA contact (:func:`pfdea.contact.solve`, ``method="ray"`` or ``"seed"``, by default the
 seed's material: E = 1 MPa, v = 0.42, linear law), summarises the medial and lateral facets
@@ -72,7 +72,7 @@ def load_specimen(folder, edge_mm: float | None = None):
     Parameters
     ----------
     folder : str or Path
-        ``<raw>/specimens/<id>`` (DESIGN data layout).
+        ``<raw>/specimens/<id>`` (data layout (docs/architecture.md)).
     edge_mm : float, optional
         Remesh the cartilage to this edge first.
 
@@ -619,7 +619,8 @@ def map_correlation(a, b, threshold_mpa: float = 0.0) -> float:
     a, b = np.asarray(a, float), np.asarray(b, float)
     if a.shape != b.shape:
         raise InputError(f"map_correlation: maps differ in shape, {a.shape} vs {b.shape}")
-    union = (a > threshold_mpa) | (b > threshold_mpa)
+    valid = np.isfinite(a) & np.isfinite(b)          # blank film sensels (NaN) are left out
+    union = ((a > threshold_mpa) | (b > threshold_mpa)) & valid
     if union.sum() < 3:
         raise InputError(f"map_correlation: fewer than 3 loaded sensels ({int(union.sum())})")
     return float(pearson(a[union], b[union])[0])
@@ -639,10 +640,14 @@ def map_metrics(model_grid, film_grid, sensel_area_mm2: float = 1.6129, threshol
     (1.0, 1.0, 10.0)
     """
     a, b = np.asarray(model_grid, float), np.asarray(film_grid, float)
-    la, lb = a > threshold_mpa, b > threshold_mpa
-    return {"map_r": map_correlation(a, b, threshold_mpa), "dice": dice(la, lb),
-            "model_area_mm2": float(la.sum() * sensel_area_mm2), "film_area_mm2": float(lb.sum() * sensel_area_mm2),
-            "model_force_n": float(a.sum() * sensel_area_mm2), "film_force_n": float(b.sum() * sensel_area_mm2)}
+    valid = np.isfinite(a) & np.isfinite(b)          # blank film sensels (NaN) are left out of both maps
+    a, b = np.where(valid, a, 0.0), np.where(valid, b, 0.0)
+    la, lb = (a > threshold_mpa) & valid, (b > threshold_mpa) & valid
+    out = {"map_r": map_correlation(np.where(valid, a, np.nan), np.where(valid, b, np.nan), threshold_mpa),
+           "dice": dice(la, lb),
+           "model_area_mm2": float(la.sum() * sensel_area_mm2), "film_area_mm2": float(lb.sum() * sensel_area_mm2),
+           "model_force_n": float(a.sum() * sensel_area_mm2), "film_force_n": float(b.sum() * sensel_area_mm2)}
+    return out
 
 
 def _film_threshold(model) -> float:
@@ -975,9 +980,14 @@ def plot_split(ax, body, axis: int = 0, at_mm: float | None = None):
     return ax
 
 
-def plot_maps(axes, model, result, film, geometry=None, vmax=None, title=""):
+def plot_maps(axes, model, result, film, geometry=None, vmax=None, title="", scale=None):
     """Figures 4.10-4.15 style: film map, model on the sensel grid and the model's face map in the
-    film frame, side by side on three axes (same colour scale, film orientation: row 0 superior).
+    film frame, side by side on three axes (same colour scale, film orientation: row 0 superior,
+    columns toward the subject's right; medial / lateral written on each map).
+
+    The colour scale is ``scale`` (a :class:`pfdea.viz.style.ColorScale` shared by a whole
+    comparison, see :func:`plot_map_grid`), else 0 to ``vmax``, else chosen from these three maps
+    (99th percentile of their loaded values). Returns the axes.
 
     Examples
     --------
@@ -986,24 +996,82 @@ def plot_maps(axes, model, result, film, geometry=None, vmax=None, title=""):
     >>> from pfdea.synth.specimens import specimen
     >>> m = specimen(1, edge_mm=3.0); tr = m.experiments["15_ir5"][1]
     >>> axes = plot_maps(plt.subplots(1, 3)[1], m, solve_pose(m, tr["pose"]["T_femur_patella"]), tr["pressure"])
+    >>> [ax.get_ylabel() for ax in axes]
+    ['film row (mm)', '', '']
     """
-    from pfdea.viz import plots
+    from pfdea.viz import plots, style
 
     geometry = film_geometry(model) if geometry is None else geometry
     film = np.asarray(film, float)
     grid = model_to_sensel_grid(result, model, geometry)
-    vmax = float(max(film.max(), grid.max(), 1e-9)) if vmax is None else vmax
-    plots.sensor_map(axes[0], film, geometry.spacing_mm, vmax=vmax, colorbar=False)
-    axes[0].set_title(f"film {title}".strip(), fontsize=9)
-    plots.sensor_map(axes[1], grid, geometry.spacing_mm, vmax=vmax, colorbar=False)
-    axes[1].set_title("DEA on the sensel grid", fontsize=9)
+    if scale is None:
+        stress = np.asarray(result.stress, float)[np.asarray(result.in_contact, bool)]
+        scale = style.color_scale([film, grid, stress], vmax=vmax)
+    plots.sensor_map(axes[0], film, geometry.spacing_mm, colorbar=False, scale=scale)
+    axes[0].set_title(f"film {title}".strip())
+    plots.sensor_map(axes[1], grid, geometry.spacing_mm, colorbar=False, scale=scale)
+    axes[1].set_title("DEA on the sensel grid")
     plots.face_map(axes[2], model.patella.articular, result.stress, T_frame_world=geometry.T_film_patella,
-                   axes=(0, 1), vmin=0.0, vmax=vmax, mask=result.in_contact, colorbar=False)
+                   axes=(0, 1), mask=result.in_contact, colorbar=False, scale=scale)
     h, w = geometry.size_mm
     axes[2].set_xlim(0, w); axes[2].set_ylim(h, 0)
-    axes[2].set_title("DEA per face (film frame)", fontsize=9)
-    axes[2].set_xlabel("film column (mm)")
+    axes[2].set_title("DEA per face (film frame)")
+    left, right = style.side_words(getattr(model, "side", "R"), "right")
+    for k, ax in enumerate(axes[:3]):
+        ax.set_xlabel("film column (mm)")
+        ax.set_ylabel("film row (mm)" if k == 0 else "")   # one y label per row: the panels share it
+        style.orient(ax, left, right)
     return axes
+
+
+def plot_map_grid(model, results: dict, films: dict, geometry=None, percentile: float | None = None,
+                  method: str = ""):
+    """Film vs model stress maps of one specimen (Figures 4.10-4.15): one row per position
+    (:func:`plot_maps`), all panels on one colour scale chosen from the data of the whole
+    comparison (the ``percentile`` of the loaded film, sensel-grid and face values; default
+    :data:`pfdea.viz.style.CAP_PERCENTILE`), one colour bar stating the cap.
+
+    Parameters
+    ----------
+    model : JointModel
+    results : dict position -> ContactResult
+    films : dict position -> (rows, cols) film pressure (MPa)
+
+    Returns
+    -------
+    matplotlib Figure
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> from pfdea.synth.specimens import specimen
+    >>> m = specimen(1, edge_mm=3.0); tr = m.experiments["15_ir5"][1]
+    >>> fig = plot_map_grid(m, {"15_ir5": solve_pose(m, tr["pose"]["T_femur_patella"])}, {"15_ir5": tr["pressure"]})
+    >>> len(fig.axes)   # three maps and the colour bar
+    4
+    """
+    import matplotlib.pyplot as plt
+
+    from pfdea.viz import style
+
+    positions = [p for p in results if p in films]
+    missing = sorted(set(results) ^ set(films))
+    if missing or not positions:
+        raise InputError(f"plot_map_grid: results and films must have the same positions; unmatched {missing}")
+    geometry = film_geometry(model) if geometry is None else geometry
+    values = []
+    for pos in positions:
+        res = results[pos]
+        values += [np.asarray(films[pos], float), model_to_sensel_grid(res, model, geometry),
+                   np.asarray(res.stress, float)[np.asarray(res.in_contact, bool)]]
+    scale = style.color_scale(values, percentile=style.CAP_PERCENTILE if percentile is None else percentile)
+    fig, axes = plt.subplots(len(positions), 3, figsize=(10, 3.2 * len(positions)), squeeze=False,
+                             layout="constrained")
+    for row, pos in zip(axes, positions):
+        plot_maps(row, model, results[pos], films[pos], geometry, title=f"{model.name} {pos}", scale=scale)
+    style.colorbar(fig, axes[0, 2].collections[-1], axes, scale, "contact stress", "MPa", shrink=0.5)
+    fig.suptitle(f"{model.name}: film vs DEA{f' ({method})' if method else ''}, one colour scale for all panels")
+    return fig
 
 
 def plot_ratios(axes, ratios, specimen, positions=None):
@@ -1031,7 +1099,8 @@ def plot_ratios(axes, ratios, specimen, positions=None):
             ax.bar(x + k * width, d[f"dea_{metric}_ratio"], width, label=f"DEA ({m})")
         ax.axhline(1.0, color="k", linewidth=0.8)
         ax.set_xticks(x + 0.5 * len(methods) * width, positions, rotation=45, ha="right", fontsize=8)
-        ax.set_ylabel(f"lateral / medial {metric} stress")
+        ax.set_ylabel(f"lateral / medial {metric} stress (ratio, no unit)")
+        ax.set_xlabel("knee position (flexion ° _ alignment)")
         ax.legend(fontsize=8)
     axes[0].set_title(str(specimen))
     return axes

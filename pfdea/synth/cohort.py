@@ -1,5 +1,5 @@
 """Phantom gait cohort of Aim 3: synthetic MR, CT and biplane (DSX) inputs of 6 controls and 5
-patellofemoral OA subjects (seed chapter 5, Appendix D), written in the DESIGN data layout::
+patellofemoral OA subjects (seed chapter 5, Appendix D), written in the data layout (docs/architecture.md)::
 
     <out>/cohort/subjects.csv
     <out>/cohort/phantom.json                       generator parameters and the true T_ct_mr
@@ -61,8 +61,8 @@ from pfdea import frames as _frames
 from pfdea.synth import specimens as _phantom
 from pfdea.errors import InputError
 
-__all__ = ["Cohort", "Subject", "Trial", "cohort", "write_cohort", "subjects_table", "write_stl", "CONTROL_IDS",
-           "OA_IDS", "FEMUR_LANDMARKS", "PATELLA_LANDMARKS", "MR_MESHES", "CT_MESHES", "GAIT"]
+__all__ = ["Cohort", "Subject", "Trial", "cohort", "write_cohort", "subjects_table", "cohort_table", "write_stl",
+           "extra_subject_id", "CONTROL_IDS", "OA_IDS", "FEMUR_LANDMARKS", "PATELLA_LANDMARKS", "MR_MESHES", "CT_MESHES", "GAIT"]
 
 #: Subject ids of Table D.1 (dissertation ids, prefixed "s").
 CONTROL_IDS = ("s04", "s07", "s19", "s24", "s28", "s30")
@@ -265,6 +265,90 @@ def subjects_table(seed: int = 0) -> pd.DataFrame:
                      ignore_index=True)
 
 
+#: Prefix of the ids of subjects past the 11 of Table D.1 (``n_subjects`` > 11): p0012, p0013, ...
+EXTRA_PREFIX = "p"
+
+
+def extra_subject_id(k: int) -> str:
+    """Id of the ``k``-th subject (k >= 12) of a cohort larger than Table D.1's.
+
+    Examples
+    --------
+    >>> extra_subject_id(12)
+    'p0012'
+    """
+    return f"{EXTRA_PREFIX}{int(k):04d}"
+
+
+def _extra_number(sid: str) -> int | None:
+    if sid.startswith(EXTRA_PREFIX) and sid[len(EXTRA_PREFIX):].isdigit():
+        return int(sid[len(EXTRA_PREFIX):])
+    return None
+
+
+def _extra_row(seed: int, k: int) -> dict:
+    """subjects.csv row of extra subject ``k``: drawn from its own random stream (deterministic per
+    id, whatever the cohort size); controls for even ``k``, OA for odd ``k``; each measure drawn
+    from the group's Table 5.2-5.3 distribution (derived columns computed as in the 11)."""
+    rng = np.random.default_rng([int(seed), 2, int(k)])
+    group = "control" if k % 2 == 0 else "oa"
+    g = 0 if group == "control" else 1
+    st = {m: v[g] for m, v in TABLE_5_2_5_3.items()}
+    one = lambda m, **b: float(_candidates(rng, 1, 1, *st[m], **b)[0, 0])   # noqa: E731
+    height, weight = round(one("height"), 1), round(one("weight", lo=40.0), 1)
+    sub = {m: int(round(one(m, lo=0.0))) for m in ("womac_physical_function", "womac_pain", "womac_stiffness")}
+    flex, ext = round(one("flexion_rom", hi=155.0), 1), round(one("extension_rom"), 1)
+    n_group = len(CONTROL_IDS) if group == "control" else len(OA_IDS)
+    return {"id": extra_subject_id(k), "group": group,
+            "side": "L" if rng.random() < 5 / 11 else "R", "age": int(round(one("age"))),
+            "female": int(rng.random() < FEMALES[group] / n_group), "height": height, "weight": weight,
+            "bmi": round(weight / (height / 100) ** 2, 1), "womac_total": sum(sub.values()), **sub,
+            "adls": round(one("adls", hi=70.0), 1),
+            "knee_extension_strength": round(one("knee_extension_strength", lo=0.05), 2),
+            "flexion_rom": flex, "extension_rom": ext, "total_rom": round(flex + ext, 1)}
+
+
+def cohort_table(seed: int = 0, n_subjects: int | None = None) -> pd.DataFrame:
+    """subjects.csv of a cohort of ``n_subjects`` (default: the 11 of Table D.1).
+
+    Up to 11 subjects are taken from the 11 of Table D.1, controls and OA alternately
+    (s04, s03, s07, s06, ...; same rows as :func:`subjects_table`); past 11, subjects
+    ``p0012 ... p<N>`` are added, each drawn from its own random stream
+    (:func:`extra_subject_id`), so subject ``p0123`` is the same in a cohort of 200 or of 2,000.
+    The index holds each subject's random-stream number (the row index of the 11, ``k`` for p<k>).
+
+    Examples
+    --------
+    >>> t = cohort_table(0, 14)
+    >>> t.id.tolist()[-3:], t.group.value_counts().to_dict()
+    (['p0012', 'p0013', 'p0014'], {'control': 8, 'oa': 6})
+    >>> cohort_table(0, 4).id.tolist()
+    ['s04', 's07', 's03', 's06']
+    """
+    table = subjects_table(int(seed))
+    if n_subjects is None:
+        return table
+    if isinstance(n_subjects, bool) or not isinstance(n_subjects, (int, np.integer)) or n_subjects < 4:
+        raise InputError(f"n_subjects: {n_subjects!r} must be an integer >= 4 (two per group at least)")
+    n = int(n_subjects)
+    if n <= len(table):
+        order = [x for pair in zip(CONTROL_IDS, OA_IDS) for x in pair] + list(CONTROL_IDS[len(OA_IDS):])
+        return table[table.id.isin(order[:n])]
+    extra = pd.DataFrame([_extra_row(int(seed), k) for k in range(len(table) + 1, n + 1)],
+                         index=range(len(table) + 1, n + 1))[list(table.columns)]
+    return pd.concat([table, extra])
+
+
+def _d1_error(sid: str, seed: int) -> tuple:
+    """Table D.1 (patella, femur) shape-matching error of a subject; an extra subject borrows the
+    row of a Table D.1 subject picked from its own stream."""
+    if sid in TABLE_D1_AVG_ERROR:
+        return TABLE_D1_AVG_ERROR[sid]
+    k = _extra_number(sid)
+    rows = list(TABLE_D1_AVG_ERROR.values())
+    return rows[int(np.random.default_rng([int(seed), 3, int(k or 0)]).integers(len(rows)))]
+
+
 # ------------------------------------------------------------------------------------ shapes
 def _subject_shape(row, rng):
     """A right-knee KneeShape varied for one subject (size with height; OA: thin lateral cartilage)."""
@@ -387,7 +471,7 @@ def _small_rigid(rng, sigma_mm: float, sigma_deg: float) -> np.ndarray:
 
 
 # -------------------------------------------------------------------------------- kinematics
-def _patella_pose(shape, seat_axis, centre, long_axis, flexion_deg, internal_rotation_deg,
+def patella_pose(shape, seat_axis, centre, long_axis, flexion_deg, internal_rotation_deg,
                   tilt_deg, depth_mm):
     """T_femur_patella (right knee) with the kinematic model of :func:`pfdea.synth.specimens.pf_pose`
     (femoral rotation Rz(-rot) after patellar flexion Rx(-ratio x flexion) about the flexion axis,
@@ -404,7 +488,7 @@ def _patella_pose(shape, seat_axis, centre, long_axis, flexion_deg, internal_rot
             @ _frames.from_rt(np.eye(3), -depth_mm * np.asarray(seat_axis)) @ tilt)
 
 
-def _seat_axis(shape) -> np.ndarray:
+def seat_axis(shape) -> np.ndarray:
     """Radial direction (femoral frame) along which pf_pose seats the patella at the scan."""
     th = np.radians(shape.patella_seat_theta_deg)
     return np.array([0.0, np.cos(th), -np.sin(th)])
@@ -456,7 +540,7 @@ def _make_subject(row, seed: int, index: int) -> Subject:
     lm_true = _true_landmarks(shape, mr)
 
     # MR -> CT: arbitrary CT frame; the patella scanned in extension at another seat than in MR
-    err_pat, err_fem = TABLE_D1_AVG_ERROR[sid]
+    err_pat, err_fem = _d1_error(sid, seed)
     mean_pat = np.mean([v[0] for v in TABLE_D1_AVG_ERROR.values()])
     mean_fem = np.mean([v[1] for v in TABLE_D1_AVG_ERROR.values()])
     noise_rms = {"femur": CT_NOISE_MM * err_fem / mean_fem, "patella": CT_NOISE_MM * err_pat / mean_pat}
@@ -464,8 +548,8 @@ def _make_subject(row, seed: int, index: int) -> Subject:
     pat_bone = _phantom.landmarks(shape)["patella"]
     centre = (pat_bone["medial"] + pat_bone["lateral"]) / 2
     long_axis = pat_bone["superior"] - pat_bone["inferior"]
-    seat = _seat_axis(shape)
-    T_fp_ct = _patella_pose(shape, seat, centre, long_axis, rng.uniform(-2, 3), rng.uniform(-2, 2),
+    seat = seat_axis(shape)
+    T_fp_ct = patella_pose(shape, seat, centre, long_axis, rng.uniform(-2, 3), rng.uniform(-2, 2),
                             rng.uniform(-2, 2), -rng.uniform(0.5, 2.0))
     T_ct_mr = {"femur": G, "patella": G @ T_fp_ct}
 
@@ -481,7 +565,7 @@ def _make_subject(row, seed: int, index: int) -> Subject:
         n = n_pre + n_lr + n_post
         kin["seating_depth_mm"] = depth_ref + kin.pop("compression_mm")
         T_lab_femur = _femur_in_lab(n, n_pre, n_lr, rng)
-        T_fp = np.stack([_patella_pose(shape, seat, centre, long_axis, kin["knee_flexion_deg"][i],
+        T_fp = np.stack([patella_pose(shape, seat, centre, long_axis, kin["knee_flexion_deg"][i],
                                        kin["femoral_internal_rotation_deg"][i],
                                        kin["patellar_tilt_deg"][i], kin["seating_depth_mm"][i])
                          for i in range(n)])
@@ -519,7 +603,7 @@ def _make_subject(row, seed: int, index: int) -> Subject:
                    trials=out_trials)
 
 
-def cohort(seed: int = 0, ids=None) -> Cohort:
+def cohort(seed: int = 0, ids=None, n_subjects: int | None = None) -> Cohort:
     """The phantom gait cohort of Aim 3: 6 controls and 5 patellofemoral OA subjects.
 
     Parameters
@@ -529,6 +613,9 @@ def cohort(seed: int = 0, ids=None) -> Cohort:
     ids : sequence of str, optional
         Build only these subjects (each subject has its own random stream, so a subset is
         identical to the same subjects of the full cohort).
+    n_subjects : int, optional
+        Cohort size (:func:`cohort_table`; default the 11 of Table D.1). Every subject has its own
+        random stream, so a subject is the same in every cohort size.
 
     Returns
     -------
@@ -541,13 +628,13 @@ def cohort(seed: int = 0, ids=None) -> Cohort:
     >>> c.subjects.group.value_counts().to_dict(), len(c["s04"].trials)
     ({'control': 1}, 3)
     """
-    table = subjects_table(int(seed))
+    table = cohort_table(int(seed), n_subjects)
     if ids is not None:
         ids = list(ids)
         unknown = sorted(set(ids) - set(table.id))
         if unknown:
             raise InputError(f"cohort(ids): unknown subjects {unknown}; known: {list(table.id)}")
-    keep = table.id.isin(ids) if ids is not None else np.ones(len(table), bool)
+    keep = table.id.isin(ids) if ids is not None else pd.Series(True, index=table.index)
     members = [_make_subject(row, int(seed), i) for i, row in table.iterrows() if keep[i]]
     return Cohort(seed=int(seed), subjects=table[keep].reset_index(drop=True), members=members)
 
@@ -594,8 +681,9 @@ def _write_trial(path, trial: Trial) -> None:
     Path(path).write_text("\n".join(lines) + "\n", encoding="utf-8")
 
 
-def write_cohort(out_dir, seed: int = 0, ids=None, cohort_obj: Cohort | None = None) -> Path:
-    """Write the phantom cohort to ``out_dir/cohort/`` in the DESIGN data layout.
+def write_cohort(out_dir, seed: int = 0, ids=None, cohort_obj: Cohort | None = None,
+                 n_subjects: int | None = None) -> Path:
+    """Write the phantom cohort to ``out_dir/cohort/`` in the data layout (docs/architecture.md).
 
     Parameters
     ----------
@@ -607,6 +695,8 @@ def write_cohort(out_dir, seed: int = 0, ids=None, cohort_obj: Cohort | None = N
         Subset of subjects (tests); default all 11.
     cohort_obj : Cohort, optional
         An already built cohort to write instead of building one.
+    n_subjects : int, optional
+        Cohort size (see :func:`cohort`); recorded in ``phantom.json`` when given.
 
     Returns
     -------
@@ -619,7 +709,7 @@ def write_cohort(out_dir, seed: int = 0, ids=None, cohort_obj: Cohort | None = N
     >>> sorted(p.name for p in (d / "s03").iterdir())
     ['ct', 'dsx', 'landmarks_ct.json', 'landmarks_mr.json', 'mr']
     """
-    c = cohort(seed, ids) if cohort_obj is None else cohort_obj
+    c = cohort(seed, ids, n_subjects) if cohort_obj is None else cohort_obj
     root = Path(out_dir) / "cohort"
     root.mkdir(parents=True, exist_ok=True)
     c.subjects.to_csv(root / "subjects.csv", index=False, lineterminator="\n")
@@ -649,5 +739,5 @@ def write_cohort(out_dir, seed: int = 0, ids=None, cohort_obj: Cohort | None = N
                        "bone_edge_mm": BONE_EDGE_MM, "ct_bone_edge_mm": CT_BONE_EDGE_MM,
                        "ct_noise_rms_mm": CT_NOISE_MM, "ct_white_noise_mm": CT_WHITE_NOISE_MM,
                        "landmark_pick_noise_mm": PICK_NOISE_MM, "dsx_noise_mm_deg": DSX_NOISE},
-        "truth": truth})
+        "truth": truth, **({"n_subjects": int(n_subjects)} if n_subjects is not None else {})})
     return root

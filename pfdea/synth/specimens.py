@@ -2,7 +2,7 @@
 
 No MR, film or digitiser data of the dissertation is public, so this module makes stand-ins that
 exercise every step of the real pipeline (seed chapters 3-4) and writes them in exactly the data
-layout of users' own specimens (DESIGN.md "Data layout")::
+layout of users' own specimens (docs/architecture.md "Data layout")::
 
     <out>/specimens/<id>/specimen.json, *_bone.stl, *_cartilage.stl, landmarks.json, blocks_mr.csv,
     <out>/specimens/<id>/positions/<flexion>_<alignment>/trial_<k>/digitizer.csv, pressure.csv
@@ -38,6 +38,7 @@ import pandas as pd
 import trimesh
 
 from pfdea.errors import InputError
+from pfdea.layout import ALIGNMENTS, position_name
 
 __all__ = ["KneeShape", "knee_surfaces", "pf_pose", "validation_positions", "repeat_positions",
            "all_positions", "position_name", "block_points", "specimen", "write_specimens",
@@ -45,7 +46,6 @@ __all__ = ["KneeShape", "knee_surfaces", "pf_pose", "validation_positions", "rep
 
 SENSOR_ROWS = SENSOR_COLS = 44
 SENSOR_PITCH_MM = 1.27
-ALIGNMENTS = ("neutral", "ir5", "er5", "varus5", "valgus5")
 BLOCK_SIZE_MM = 20.0
 
 
@@ -61,19 +61,6 @@ def K_MODULUS(E=1.0, nu=0.42):
 
 
 # ------------------------------------------------------------------------------------ positions
-def position_name(flexion_deg, alignment) -> str:
-    """Folder name of a test position, e.g. ``15_ir5`` (DESIGN.md).
-
-    Examples
-    --------
-    >>> position_name(15, "ir5")
-    '15_ir5'
-    """
-    if alignment not in ALIGNMENTS:
-        raise InputError(f"alignment must be one of {ALIGNMENTS}, got {alignment!r}")
-    return f"{int(round(flexion_deg))}_{alignment}"
-
-
 def validation_positions() -> list[tuple[int, str]]:
     """The ten validation positions of seed Tables 4.1/4.2 (0 and 15 deg x ER5, neutral, IR5,
     valgus5, varus5), in the tables' row order.
@@ -673,16 +660,16 @@ def _trans(v):
 
 
 @functools.lru_cache(maxsize=8)
-def _patella_samples(shape: KneeShape, edge: float = 1.0):
+def patella_samples(shape: KneeShape, edge: float = 1.0):
     """Articular face centres, normals, areas and thickness (right-knee frame) for pose solving."""
     _, (pcart, mask) = _patella_meshes(shape, edge, return_top=True)
     art = pcart.submesh([np.flatnonzero(mask)], append=True)
-    local = _femur_to_patella_local(shape, art.triangles_center)
+    local = femur_to_patella_local(shape, art.triangles_center)
     t = patella_cartilage_thickness(shape, local[:, 0], local[:, 1])
     return art.triangles_center.copy(), art.face_normals.copy(), art.area_faces.copy(), t, art
 
 
-def _femur_to_patella_local(shape, p):
+def femur_to_patella_local(shape, p):
     """Inverse of :func:`_patella_to_femur` (u, v, w) for scan-pose points."""
     seat = _patella_seat(shape)
     th = np.radians(shape.patella_seat_theta_deg)
@@ -705,7 +692,7 @@ def analytic_contact(shape: KneeShape, T_femur_patella, centers, normals, areas,
     Examples
     --------
     >>> s = KneeShape()
-    >>> c, n, a, t, _ = _patella_samples(s)
+    >>> c, n, a, t, _ = patella_samples(s)
     >>> d, p, F = analytic_contact(s, np.eye(4), c, n, a, t)
     >>> float(F)   # scan pose: 0.5 mm clearance, no contact
     0.0
@@ -818,7 +805,7 @@ def pf_pose(shape: KneeShape, flexion_deg: float, alignment: str = "neutral", *,
     local = (_trans(center) @ _rot("x", pr[0]) @ _rot("y", pr[1]) @ _rot("z", pr[2]) @ _trans(-center)
              @ _trans(pt[0] * np.array([1.0, 0, 0]) + pt[1] * e_sup))
     base = _alignment_patella(alignment, extra) @ _rot("x", -phi)
-    c, n, a, t, _ = _patella_samples(right, 1.5)
+    c, n, a, t, _ = patella_samples(right, 1.5)
     target = target_force(right, flex)
 
     def pose(delta):
@@ -966,9 +953,9 @@ def film_frame(shape: KneeShape, T_femur_patella, film: FilmModel, rng) -> np.nd
 
     right = dataclasses.replace(shape, side="R")
     T = T_femur_patella if shape.side == "R" else _MIRROR @ T_femur_patella @ _MIRROR
-    c, n, a, t, _ = _patella_samples(right, film.mesh_edge_mm)
+    c, n, a, t, _ = patella_samples(right, film.mesh_edge_mm)
     _, stress, _ = analytic_contact(right, T, c, n, a, t, E=film.E_mpa, nu=film.nu, law=film.law)
-    local = _femur_to_patella_local(right, c)
+    local = femur_to_patella_local(right, c)
     pitch = SENSOR_PITCH_MM
     col = np.floor((local[:, 0] + SENSOR_COLS * pitch / 2) / pitch).astype(int)
     row = np.floor((SENSOR_ROWS * pitch / 2 - (local[:, 1] - _PC_V0)) / pitch).astype(int)
@@ -1047,7 +1034,7 @@ def _remount(rng) -> dict:
 
 
 @functools.lru_cache(maxsize=4)
-def _experiments(shape: KneeShape, film: FilmModel, seed: int, number: int) -> dict:
+def simulate_experiments(shape: KneeShape, film: FilmModel, seed: int, number: int) -> dict:
     """Per position and trial: true poses, lab-frame digitiser points, film frame (cached: the
     result is shared, do not modify it)."""
     blocks = _block_poses(shape)
@@ -1143,7 +1130,7 @@ def specimen(number: int, edge_mm: float = 1.0, seed: int = 0, film: FilmModel |
     shape = KneeShape.specimen(number)
     film = film or (FilmModel() if number == 1 else FilmModel(E_mpa=0.9, gain=0.95))
     meshes = knee_surfaces(shape, edge_mm, bone_edge_mm=max(edge_mm, 1.5))
-    experiments = _experiments(shape, film, seed, number)
+    experiments = simulate_experiments(shape, film, seed, number)
     info = _specimen_json(number, shape, film, experiments)
     rng = np.random.default_rng([seed, number, 999])
     blocks = []
@@ -1164,6 +1151,19 @@ def _write_points(path, df):
     for c in ("x", "y", "z"):
         df[c] = df[c].map(lambda v: f"{v:.4f}")
     df.to_csv(path, index=False, lineterminator="\n")
+
+
+def _write_ply_float64(path, mesh) -> None:
+    """Binary little-endian PLY with double-precision vertices (trimesh writes float32), so the
+    convergence surfaces read back exactly as generated."""
+    v = np.ascontiguousarray(mesh.vertices, dtype="<f8")
+    f = np.ascontiguousarray(mesh.faces, dtype="<i4")
+    header = ("ply\nformat binary_little_endian 1.0\ncomment pfdea synthetic phantom (SYNTHETIC)\n"
+              f"element vertex {len(v)}\nproperty double x\nproperty double y\nproperty double z\n"
+              f"element face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n").encode("ascii")
+    rows = np.empty(len(f), dtype=[("n", "u1"), ("idx", "<i4", (3,))])
+    rows["n"], rows["idx"] = 3, f
+    Path(path).write_bytes(header + v.tobytes() + rows.tobytes())
 
 
 #: Edge lengths (mm) of the mesh-convergence surfaces each specimen is written with (seed Figure 4.3).
@@ -1208,8 +1208,7 @@ def write_specimens(out_dir, seed: int = 0, numbers=(1, 2), edge_mm: float = 1.0
             d = folder / "convergence" / f"edge_{float(edge):g}mm"
             d.mkdir(parents=True, exist_ok=True)
             for name, mesh in knee_surfaces(model.shape, float(edge), bone_edge_mm=max(float(edge), 1.5)).items():
-                (d / f"{name}.ply").write_bytes(trimesh.exchange.ply.export_ply(mesh, encoding="binary",
-                                                                                 include_attributes=False))
+                _write_ply_float64(d / f"{name}.ply", mesh)
         for pos, trials in model.experiments.items():
             for k, tr in trials.items():
                 d = folder / "positions" / pos / f"trial_{k}"

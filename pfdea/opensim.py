@@ -1,0 +1,1557 @@
+"""OpenSim files without OpenSim: storage tables, CustomJoint poses and the JAM contact check.
+
+pfdea reads the files of an OpenSim / OpenSim JAM simulation directly, so that its contact model can
+run on the same knee, in the same motion, as the tool the field already uses, and be compared with
+it frame by frame:
+
+* :func:`read_storage` reads ``.sto`` / ``.mot`` tables (header up to ``endheader``, ``inDegrees``,
+  either column style: ``/jointset/<joint>/<coord>/value`` or the plain ``pf_flex_r``).
+* :func:`read_model` reads the bodies, joints (CustomJoint, WeldJoint, PinJoint, SliderJoint), their
+  coordinates and offset frames, and the JAM contact meshes and contact forces of a ``.osim`` file
+  (XML, parsed with :mod:`xml.etree.ElementTree`; nothing in the file is evaluated).
+* :func:`joint_transform` rebuilds ``T_parent_child`` (mm) of a joint from coordinate values, and
+  :func:`body_transform` the transform between any two bodies linked by joints.
+* :class:`ContactModel` / :func:`compare_with_jam` pose the model's casting mesh on its target mesh
+  and solve the contact with :func:`pfdea.contact.solve` using the model's own settings, summarised
+  with JAM's definitions; :func:`compare_hit_rules` sets JAM's ray rule beside pfdea's default;
+  :func:`facet_labels` divides the patella into medial and lateral facets.
+
+OpenSim conventions used (OpenSim 4 ``CustomJoint`` / ``SpatialTransform``, Simbody's
+``MobilizedBody::FunctionBased``): the joint maps child-frame points into the parent frame; of its
+six ``TransformAxis`` the three rotations are applied first, in order, each about its axis in the
+frame already rotated by the previous ones (a body-fixed sequence, ``R = R1 R2 R3``); the three
+translations then move the child origin along the *parent* offset frame's axes.  The joint's
+parent and child offset frames (``PhysicalOffsetFrame``: a translation and body-fixed X-Y-Z Euler
+angles) are applied on either side: ``T_parentbody_childbody = T_pb_F X_FM(q) inv(T_cb_M)``.
+
+Units: OpenSim files are in SI (m, rad or deg, Pa); everything pfdea returns is in mm, MPa and N.
+
+Examples
+--------
+>>> from pfdea.opensim import read_model, joint_transform
+>>> from pfdea.paths import knee_geometry_dir
+>>> model = read_model(knee_geometry_dir() / "lenhart2015.osim")
+>>> T = joint_transform(model, "pf_r", {"pf_flex_r": 0, "pf_rot_r": 0, "pf_tilt_r": 0,
+...                                      "pf_tx_r": 0.053, "pf_ty_r": 0.005, "pf_tz_r": 0.004})
+>>> T[:3, 3].round(3).tolist()
+[53.0, 5.0, 4.0]
+"""
+from __future__ import annotations
+
+import math
+import re
+import time as _time
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from pfdea.errors import InputError
+
+__all__ = [
+    "JAM_QUANTITIES",
+    "ContactMeshSettings",
+    "ContactModel",
+    "ContactSettings",
+    "Coordinate",
+    "Joint",
+    "OffsetFrame",
+    "OsimModel",
+    "TransformAxis",
+    "body_transform",
+    "compare_hit_rules",
+    "compare_with_jam",
+    "contact_settings",
+    "coordinate_values",
+    "facet_labels",
+    "joint_transform",
+    "read_model",
+    "read_storage",
+    "relative_errors",
+]
+
+#: pfdea column -> JAM column of :func:`compare_with_jam` (the four quantities compared).
+JAM_QUANTITIES = {"area_mm2": "jam_area_mm2", "force_n": "jam_force_n", "mean_mpa": "jam_mean_mpa",
+                  "max_mpa": "jam_max_mpa"}
+
+_M_TO_MM = 1000.0
+_PA_TO_MPA = 1e-6
+_M2_TO_MM2 = 1e6
+
+# ================================================================================================
+# storage files (.sto / .mot)
+# ================================================================================================
+_NAN_SPELLINGS = re.compile(r"^[+-]?(nan(\((ind|snan|qnan)\))?|1\.#(qnan|ind|snan))$", re.IGNORECASE)
+_INF_SPELLINGS = re.compile(r"^([+-]?)(inf|infinity|1\.#inf)$", re.IGNORECASE)
+_YES = ("yes", "true")
+_NO = ("no", "false")
+
+
+def _cell_value(text: str) -> float:
+    """One storage cell as a float; NaN/inf also in the spellings C runtimes print ("-nan(ind)")."""
+    try:
+        return float(text)
+    except ValueError:
+        pass
+    if _NAN_SPELLINGS.match(text):
+        return float("nan")
+    m = _INF_SPELLINGS.match(text)
+    if m:
+        return float("-inf") if m.group(1) == "-" else float("inf")
+    raise ValueError(text)
+
+
+def _header_int(path, header, key, line_of):
+    value = header[key]
+    try:
+        return int(value)
+    except ValueError:
+        raise InputError(f"{path}, line {line_of[key]}: header {key}={value!r} is not an integer") from None
+
+
+def read_storage(path) -> pd.DataFrame:
+    """Read an OpenSim storage table (``.sto`` / ``.mot``) into a DataFrame, header kept.
+
+    The file is a header (a name line, ``key=value`` lines such as ``inDegrees=yes``,
+    ``nRows=``, ``nColumns=``, and any free text) ending with a line ``endheader``, then one line
+    of column labels and one line per row.  Cells are separated by tabs (or by runs of blanks
+    when the label line holds no tab).  Both column styles of OpenSim 4 are read as they are:
+    ``/jointset/<joint>/<coord>/value`` (states files) and plain coordinate names such as
+    ``pf_flex_r`` (IK / COMAK tables); :func:`coordinate_values` maps either to coordinate names.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+
+    Returns
+    -------
+    pandas.DataFrame
+        One column per label (``time`` first as in the file), float values in the file's units.
+        ``df.attrs`` holds ``path``, ``name`` (the first header line), ``header`` (dict of the
+        ``key=value`` lines), ``header_lines`` (every header line), ``in_degrees`` (``True`` /
+        ``False`` from ``inDegrees``, ``None`` when the file does not say) and ``column_style``
+        (``"path"``, ``"plain"`` or ``"mixed"``).  ``NaN`` cells (also written ``-nan(ind)``
+        etc.) are kept as NaN: OpenSim writes them for undefined outputs.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the line: unreadable or empty file, no ``endheader``, no column
+        labels, duplicate labels, a row with a different number of cells than labels (ragged),
+        a cell that is not a number, ``inDegrees`` other than yes/no, or ``nRows`` / ``nColumns``
+        that disagree with the table (a truncated file).
+
+    Examples
+    --------
+    >>> from pfdea.opensim import read_storage
+    >>> from pfdea.paths import knee_geometry_dir
+    >>> walk = read_storage(knee_geometry_dir() / "walking_comak_values.sto")
+    >>> walk.shape, walk.attrs["in_degrees"], walk.attrs["column_style"]
+    ((112, 53), True, 'plain')
+    >>> round(float(walk["knee_flex_r"].iloc[0]), 3)
+    -3.748
+    """
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such storage file") from None
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputError(f"{path}: cannot be read as a text storage file ({err})") from None
+    lines = text.splitlines()
+    if not any(line.strip() for line in lines):
+        raise InputError(f"{path}: file is empty")
+    end = next((i for i, line in enumerate(lines) if line.strip().lower() == "endheader"), None)
+    if end is None:
+        raise InputError(f"{path}: no 'endheader' line; an OpenSim storage file has a header ending with "
+                         f"'endheader' before its column labels")
+    header_lines = lines[:end]
+    header: dict[str, str] = {}
+    line_of: dict[str, int] = {}
+    name = ""
+    for i, line in enumerate(header_lines):
+        stripped = line.strip()
+        if "=" in stripped:
+            key, value = stripped.split("=", 1)
+            header[key.strip()] = value.strip()
+            line_of[key.strip()] = i + 1
+        elif i == 0:
+            name = stripped
+    in_degrees = None
+    if "inDegrees" in header:
+        flag = header["inDegrees"].lower()
+        if flag not in _YES + _NO:
+            raise InputError(f"{path}, line {line_of['inDegrees']}: inDegrees={header['inDegrees']!r}; "
+                             f"expected yes or no")
+        in_degrees = flag in _YES
+    k = end + 1
+    while k < len(lines) and not lines[k].strip():
+        k += 1
+    if k >= len(lines):
+        raise InputError(f"{path}: no column labels after 'endheader' (line {end + 1})")
+    label_line = lines[k].rstrip()
+    tabbed = "\t" in label_line
+
+    def split(line):
+        return [c.strip() for c in line.rstrip().split("\t")] if tabbed else line.split()
+
+    labels = split(label_line)
+    if any(not lab for lab in labels):
+        raise InputError(f"{path}, line {k + 1}: empty column label in {labels}")
+    dupes = sorted({lab for lab in labels if labels.count(lab) > 1})
+    if dupes:
+        raise InputError(f"{path}, line {k + 1}: duplicate column labels {dupes}")
+    rows = []
+    for j in range(k + 1, len(lines)):
+        if not lines[j].strip():
+            continue
+        cells = split(lines[j])
+        if len(cells) != len(labels):
+            raise InputError(f"{path}, line {j + 1}: {len(cells)} cells but {len(labels)} column labels "
+                             f"(ragged row)")
+        try:
+            rows.append(np.array(cells, dtype=np.float64))
+        except ValueError:
+            values = []
+            for lab, cell in zip(labels, cells):
+                try:
+                    values.append(_cell_value(cell))
+                except ValueError:
+                    raise InputError(f"{path}, line {j + 1}, column {lab!r}: {cell!r} is not a number") from None
+            rows.append(np.array(values))
+    data = np.vstack(rows) if rows else np.zeros((0, len(labels)))
+    if "nColumns" in header and _header_int(path, header, "nColumns", line_of) != len(labels):
+        raise InputError(f"{path}: header nColumns={header['nColumns']} but the table has {len(labels)} columns")
+    if "nRows" in header and _header_int(path, header, "nRows", line_of) != len(data):
+        raise InputError(f"{path}: header nRows={header['nRows']} but the table has {len(data)} rows "
+                         f"(truncated or edited file?)")
+    df = pd.DataFrame(data, columns=labels)
+    others = [lab for lab in labels if lab != "time"]
+    n_path = sum(lab.startswith("/") for lab in others)
+    style = "path" if others and n_path == len(others) else ("plain" if n_path == 0 else "mixed")
+    df.attrs.update({"path": str(path), "name": name, "header": header, "header_lines": list(header_lines),
+                     "in_degrees": in_degrees, "column_style": style})
+    return df
+
+
+_PATH_VALUE = re.compile(r"^/jointset/([^/]+)/([^/]+)/value$")
+
+
+def coordinate_values(table: pd.DataFrame, model: OsimModel | None = None, angles: str = "stored") -> pd.DataFrame:
+    """Coordinate values of a storage table, one column per coordinate name.
+
+    ``/jointset/<joint>/<coord>/value`` columns become ``<coord>`` (speeds and other outputs are
+    dropped); plain columns are kept by name.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        From :func:`read_storage`.
+    model : OsimModel, optional
+        Keep only this model's coordinates, and check that each path-style column names the
+        joint that owns the coordinate.
+    angles : {"stored", "deg", "rad"}
+        ``"stored"``: values as in the file (``attrs["in_degrees"]`` says how angles are stored);
+        ``"deg"`` / ``"rad"``: rotational coordinates converted (needs ``model`` and a table whose
+        header says ``inDegrees``); translations stay in metres.  ``attrs["in_degrees"]`` of the
+        result follows.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``time`` (when the table has it) and the coordinate columns; attrs copied from ``table``.
+
+    Raises
+    ------
+    InputError
+        Not a DataFrame; a coordinate given twice with different values; a path-style column
+        whose joint does not own the coordinate in ``model``.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from pfdea.opensim import coordinate_values
+    >>> t = pd.DataFrame({"time": [0.0], "/jointset/pf_r/pf_flex_r/value": [0.1],
+    ...                   "/jointset/pf_r/pf_flex_r/speed": [2.0]})
+    >>> coordinate_values(t).columns.tolist()
+    ['time', 'pf_flex_r']
+    """
+    if not isinstance(table, pd.DataFrame):
+        raise InputError(f"table: expected a pandas.DataFrame (from read_storage), got {type(table).__name__}")
+    if angles not in ("stored", "deg", "rad"):
+        raise InputError(f"angles={angles!r}: use 'stored', 'deg' or 'rad'")
+    source = table.attrs.get("path", "table")
+    convert = None
+    if angles != "stored":
+        if model is None:
+            raise InputError(f"coordinate_values(angles={angles!r}): pass the model (it says which coordinates "
+                             f"are angles)")
+        stored_deg = _degrees_flag(table, None)
+        convert = None if stored_deg == (angles == "deg") else (np.degrees if angles == "deg" else np.radians)
+    out: dict[str, np.ndarray] = {}
+    for col in table.columns:
+        if col == "time":
+            continue
+        m = _PATH_VALUE.match(str(col))
+        if m:
+            joint, coord = m.groups()
+            if model is not None and coord in model.coordinates and model.coordinates[coord].joint != joint:
+                raise InputError(f"{source}: column {col!r} puts {coord!r} in joint {joint!r}, but the model "
+                                 f"has it in {model.coordinates[coord].joint!r}")
+        elif str(col).startswith("/"):
+            continue
+        else:
+            coord = str(col)
+        if model is not None and coord not in model.coordinates:
+            continue
+        values = table[col].to_numpy(dtype=float)
+        if convert is not None and model.coordinates[coord].motion_type == "rotational":
+            values = convert(values)
+        if coord in out and not np.array_equal(out[coord], values, equal_nan=True):
+            raise InputError(f"{source}: coordinate {coord!r} appears in two columns with different values")
+        out[coord] = values
+    df = pd.DataFrame(out, index=table.index)
+    if "time" in table.columns:
+        df.insert(0, "time", table["time"].to_numpy(dtype=float))
+    df.attrs.update(table.attrs)
+    if angles != "stored":
+        df.attrs["in_degrees"] = angles == "deg"
+    return df
+
+
+# ================================================================================================
+# model (.osim)
+# ================================================================================================
+class _Function:
+    """A TransformAxis function of coordinate values (arrays broadcast over frames)."""
+
+    kind = "function"
+
+    def __call__(self, args, where):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class _Constant(_Function):
+    value: float
+    kind: str = "Constant"
+
+    def __call__(self, args, where):
+        return np.full(np.shape(args[0]) if args else (), self.value, dtype=float)
+
+
+@dataclass(frozen=True)
+class _Linear(_Function):
+    slope: float
+    intercept: float
+    kind: str = "LinearFunction"
+
+    def __call__(self, args, where):
+        if len(args) != 1:
+            raise InputError(f"{where}: LinearFunction takes one coordinate, the axis lists {len(args)}")
+        return self.slope * np.asarray(args[0], dtype=float) + self.intercept
+
+
+@dataclass(frozen=True)
+class _Multiplier(_Function):
+    inner: _Function
+    scale: float
+    kind: str = "MultiplierFunction"
+
+    def __call__(self, args, where):
+        return self.scale * self.inner(args, where)
+
+
+@dataclass(frozen=True)
+class _Unsupported(_Function):
+    kind: str
+
+    def __call__(self, args, where):
+        raise InputError(f"{where}: function type {self.kind} is not supported by pfdea.opensim "
+                         f"(supported: LinearFunction, Constant, MultiplierFunction)")
+
+
+def _floats(text, n, where):
+    try:
+        values = [float(v) for v in (text or "").split()]
+    except ValueError:
+        raise InputError(f"{where}: {text!r} is not a list of numbers") from None
+    if n is not None and len(values) != n:
+        raise InputError(f"{where}: expected {n} numbers, got {text!r}")
+    if not all(math.isfinite(v) for v in values):
+        raise InputError(f"{where}: non-finite value in {text!r}")
+    return values
+
+
+def _parse_function(elem, where) -> _Function:
+    if elem.tag == "function":  # OpenSim 3 style wrapper
+        children = list(elem)
+        if len(children) != 1:
+            raise InputError(f"{where}: <function> should hold exactly one function element")
+        elem = children[0]
+    if elem.tag == "Constant":
+        return _Constant(_floats(elem.findtext("value"), 1, f"{where} Constant value")[0])
+    if elem.tag == "LinearFunction":
+        a, b = _floats(elem.findtext("coefficients"), 2, f"{where} LinearFunction coefficients")
+        return _Linear(a, b)
+    if elem.tag == "MultiplierFunction":
+        inner = elem.find("function")
+        if inner is None or len(list(inner)) != 1:
+            raise InputError(f"{where}: MultiplierFunction without its inner <function>")
+        scale = _floats(elem.findtext("scale", "1"), 1, f"{where} MultiplierFunction scale")[0]
+        return _Multiplier(_parse_function(next(iter(inner)), where), scale)
+    return _Unsupported(elem.tag)
+
+
+@dataclass(frozen=True)
+class TransformAxis:
+    """One of a CustomJoint's six spatial axes: ``value = function(coordinates)`` about/along ``axis``.
+
+    Attributes
+    ----------
+    name : str
+        ``rotation1``..``rotation3``, ``translation1``..``translation3``.
+    axis : (3,) numpy.ndarray
+        Unit axis (rotations: in the frame rotated by the previous rotations; translations: in
+        the parent offset frame).
+    coordinates : tuple of str
+        Coordinates the function takes (empty for a constant axis).
+    function_kind : str
+        ``LinearFunction``, ``Constant``, ``MultiplierFunction`` or the unsupported type's name.
+    """
+
+    name: str
+    axis: np.ndarray
+    coordinates: tuple
+    function: _Function = field(repr=False)
+
+    @property
+    def function_kind(self) -> str:
+        return self.function.kind
+
+    @property
+    def is_rotation(self) -> bool:
+        return self.name.startswith("rotation")
+
+
+@dataclass(frozen=True)
+class OffsetFrame:
+    """A ``PhysicalOffsetFrame``: ``T_parent_frame`` from a translation (mm) and body-fixed XYZ angles (rad)."""
+
+    name: str
+    parent: str
+    translation_mm: np.ndarray
+    orientation_rad: np.ndarray
+
+    @property
+    def T_parent_frame(self) -> np.ndarray:
+        T = np.eye(4)
+        T[:3, :3] = _body_xyz(self.orientation_rad)
+        T[:3, 3] = self.translation_mm
+        return T
+
+
+@dataclass(frozen=True)
+class Coordinate:
+    """A generalized coordinate of a joint.
+
+    ``motion_type`` is ``"rotational"`` (only in rotation axes: an angle, radians or degrees as the
+    storage says), ``"translational"`` (only in translation axes: metres), ``"coupled"`` (both:
+    never converted, as OpenSim does) or ``"unused"``.
+    """
+
+    name: str
+    joint: str
+    default_value: float
+    range: tuple
+    motion_type: str
+    locked: bool
+    clamped: bool
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A joint of the model.
+
+    Attributes
+    ----------
+    name, kind : str
+        ``kind`` is the XML element (``CustomJoint``, ``WeldJoint``, ``PinJoint``, ``SliderJoint``,
+        or another type, which :func:`joint_transform` refuses).
+    parent_frame, child_frame : str
+        The socket paths as written (a body such as ``/bodyset/femur_distal_r``, ``/ground``, or an
+        offset frame of this joint by name).
+    parent_body, child_body : str
+        The bodies those frames are attached to (``ground`` for the ground).
+    frames : dict of str -> OffsetFrame
+        The joint's own offset frames.
+    axes : tuple of TransformAxis
+        Six for a CustomJoint, empty otherwise.
+    coordinates : tuple of str
+        The joint's coordinates in file order.
+    """
+
+    name: str
+    kind: str
+    parent_frame: str
+    child_frame: str
+    parent_body: str
+    child_body: str
+    frames: dict
+    axes: tuple
+    coordinates: tuple
+    reverse: bool = False
+
+
+@dataclass(frozen=True)
+class ContactMeshSettings:
+    """A JAM ``Smith2018ContactMesh``: the mesh file, where it sits and its material (mm, MPa)."""
+
+    name: str
+    body: str
+    mesh_file: str
+    location_mm: np.ndarray
+    orientation_rad: np.ndarray
+    scale_factors: np.ndarray
+    elastic_modulus_mpa: float
+    poissons_ratio: float
+    thickness_mm: float
+    use_variable_thickness: bool
+    mesh_back_file: str
+    min_thickness_mm: float
+    max_thickness_mm: float
+
+    @property
+    def T_body_mesh(self) -> np.ndarray:
+        """Pose of the mesh file's coordinates in its body frame (mm)."""
+        T = np.eye(4)
+        T[:3, :3] = _body_xyz(self.orientation_rad)
+        T[:3, 3] = self.location_mm
+        return T
+
+
+@dataclass(frozen=True)
+class ContactSettings:
+    """A JAM ``Smith2018ArticularContactForce`` with its two meshes resolved (mm, MPa).
+
+    ``E_mpa``, ``nu`` and ``h_mm`` are the lumped values JAM uses (mean modulus, mean Poisson's
+    ratio, summed thickness); ``material`` is the equivalent :class:`pfdea.contact.Material`.
+    """
+
+    name: str
+    casting: ContactMeshSettings
+    target: ContactMeshSettings
+    min_proximity_mm: float
+    max_proximity_mm: float
+    formulation: str
+    lumped: bool
+    applies_force: bool
+
+    @property
+    def E_mpa(self) -> float:
+        return 0.5 * (self.casting.elastic_modulus_mpa + self.target.elastic_modulus_mpa)
+
+    @property
+    def nu(self) -> float:
+        return 0.5 * (self.casting.poissons_ratio + self.target.poissons_ratio)
+
+    @property
+    def h_mm(self) -> float:
+        return self.casting.thickness_mm + self.target.thickness_mm
+
+    @property
+    def material(self):
+        from pfdea.contact import Material
+
+        return Material(E=self.E_mpa, nu=self.nu, law="linear" if self.formulation == "linear" else "log")
+
+    def as_dict(self) -> dict:
+        """Plain settings (for provenance records and printed tables)."""
+        return {"force": self.name, "casting_mesh": self.casting.mesh_file, "casting_body": self.casting.body,
+                "target_mesh": self.target.mesh_file, "target_body": self.target.body,
+                "E_mpa": self.E_mpa, "nu": self.nu, "h_casting_mm": self.casting.thickness_mm,
+                "h_target_mm": self.target.thickness_mm, "min_proximity_mm": self.min_proximity_mm,
+                "max_proximity_mm": self.max_proximity_mm, "formulation": self.formulation,
+                "lumped": self.lumped}
+
+
+@dataclass(frozen=True)
+class OsimModel:
+    """What pfdea reads from a ``.osim`` file (see :func:`read_model`)."""
+
+    path: str
+    name: str
+    bodies: tuple
+    joints: dict
+    coordinates: dict
+    contact_meshes: dict
+    contact_forces: dict = field(repr=False)
+
+    def joint_of_body(self, body: str) -> Joint | None:
+        """The joint whose child is ``body`` (``None`` for the ground)."""
+        for joint in self.joints.values():
+            if joint.child_body == body:
+                return joint
+        return None
+
+    def default_coordinates(self) -> dict:
+        """Every coordinate's ``default_value`` (SI units: rad, m)."""
+        return {name: c.default_value for name, c in self.coordinates.items()}
+
+
+def _body_xyz(angles) -> np.ndarray:
+    """Body-fixed X-Y-Z Euler angles (rad) -> rotation matrix ``Rx(a) Ry(b) Rz(c)``."""
+    out = np.eye(3)
+    for axis, angle in zip(np.eye(3), angles):
+        out = out @ _rodrigues(axis, np.asarray(angle, dtype=float))
+    return out
+
+
+def _rodrigues(unit_axis, angles) -> np.ndarray:
+    """Rotation matrices about a unit axis, broadcast over ``angles`` (shape ``angles.shape + (3, 3)``)."""
+    k = np.asarray(unit_axis, dtype=float)
+    th = np.asarray(angles, dtype=float)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    s, c = np.sin(th)[..., None, None], np.cos(th)[..., None, None]
+    return np.eye(3) + s * K + (1.0 - c) * (K @ K)
+
+
+def _bool(text, where):
+    flag = (text or "").strip().lower()
+    if flag in _YES:
+        return True
+    if flag in _NO or flag == "":
+        return False
+    raise InputError(f"{where}: {text!r} is not true/false")
+
+
+def _vec3(elem, tag, where, default=None):
+    text = elem.findtext(tag)
+    if text is None:
+        if default is None:
+            raise InputError(f"{where}: missing <{tag}>")
+        return np.asarray(default, dtype=float)
+    return np.asarray(_floats(text, 3, f"{where} <{tag}>"))
+
+
+def _number(elem, tag, where, default=None):
+    text = elem.findtext(tag)
+    if text is None:
+        if default is None:
+            raise InputError(f"{where}: missing <{tag}>")
+        return float(default)
+    return _floats(text, 1, f"{where} <{tag}>")[0]
+
+
+def _objects(model_elem, set_tag):
+    found = model_elem.find(f"{set_tag}/objects")
+    return list(found) if found is not None else []
+
+
+def _socket_body(ref: str, frames: dict, where: str, depth: int = 0) -> tuple[str, np.ndarray]:
+    """(body name, T_body_frame in mm) of a socket path inside one joint."""
+    if depth > 16:
+        raise InputError(f"{where}: offset frames nest too deep (a cycle?)")
+    ref = ref.strip()
+    if ref in ("/ground", "ground"):
+        return "ground", np.eye(4)
+    if ref.startswith("/bodyset/") and ref.count("/") == 2:
+        return ref.split("/")[2], np.eye(4)
+    if "/" not in ref and ref in frames:
+        frame = frames[ref]
+        body, T = _socket_body(frame.parent, frames, where, depth + 1)
+        return body, T @ frame.T_parent_frame
+    raise InputError(f"{where}: frame {ref!r} is not a body (/bodyset/<name>), the ground or an offset frame "
+                     f"of this joint; pfdea.opensim does not resolve other frame paths")
+
+
+def read_model(path) -> OsimModel:
+    """Read the bodies, joints, coordinates and JAM contact definitions of an OpenSim ``.osim`` file.
+
+    Parsed with :mod:`xml.etree.ElementTree`; nothing in the file is evaluated or executed.  Joints
+    of any type are listed; their offset frames and (CustomJoint) ``SpatialTransform`` axes and
+    functions are read now, and an unsupported function type is reported only when a transform
+    needs it (:func:`joint_transform`).  Lengths are converted to mm, moduli to MPa.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+
+    Returns
+    -------
+    OsimModel
+
+    Raises
+    ------
+    InputError
+        Missing or unparsable file, no ``<Model>``, a joint whose socket frames cannot be resolved,
+        malformed numbers, a contact force whose meshes are not in the ``ContactGeometrySet``.
+
+    Examples
+    --------
+    >>> from pfdea.opensim import read_model
+    >>> from pfdea.paths import knee_geometry_dir
+    >>> m = read_model(knee_geometry_dir() / "lenhart2015.osim")
+    >>> j = m.joints["pf_r"]
+    >>> j.parent_body, j.child_body, [a.name for a in j.axes][:3]
+    ('femur_distal_r', 'patella_r', ['rotation1', 'rotation2', 'rotation3'])
+    >>> m.coordinates["pf_flex_r"].motion_type, m.coordinates["pf_tx_r"].motion_type
+    ('rotational', 'translational')
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such model file")
+    try:
+        root = ET.parse(path).getroot()
+    except ET.ParseError as err:
+        raise InputError(f"{path}: not a well-formed XML model file ({err})") from None
+    model_elem = root if root.tag == "Model" else root.find("Model")
+    if model_elem is None:
+        raise InputError(f"{path}: no <Model> element (not an OpenSim model file)")
+    where_model = str(path)
+    bodies = tuple(b.get("name") for b in _objects(model_elem, "BodySet"))
+
+    joints: dict[str, Joint] = {}
+    coords: dict[str, Coordinate] = {}
+    for elem in _objects(model_elem, "JointSet"):
+        name = elem.get("name")
+        where = f"{where_model}: joint {name!r}"
+        frames = {}
+        frames_elem = elem.find("frames")
+        for fe in (list(frames_elem) if frames_elem is not None else []):
+            fname = fe.get("name")
+            frames[fname] = OffsetFrame(
+                name=fname, parent=(fe.findtext("socket_parent") or "").strip(),
+                translation_mm=_M_TO_MM * _vec3(fe, "translation", f"{where} frame {fname!r}", (0, 0, 0)),
+                orientation_rad=_vec3(fe, "orientation", f"{where} frame {fname!r}", (0, 0, 0)))
+        parent_ref = (elem.findtext("socket_parent_frame") or "").strip()
+        child_ref = (elem.findtext("socket_child_frame") or "").strip()
+        if not parent_ref or not child_ref:
+            raise InputError(f"{where}: missing socket_parent_frame / socket_child_frame")
+        parent_body = _socket_body(parent_ref, frames, where)[0]
+        child_body = _socket_body(child_ref, frames, where)[0]
+        coord_names = []
+        ce = elem.find("coordinates")
+        for c in (list(ce) if ce is not None else []):
+            coord_names.append(c.get("name"))
+        axes = []
+        st = elem.find("SpatialTransform")
+        if st is not None:
+            for ax in st.findall("TransformAxis"):
+                aname = ax.get("name")
+                awhere = f"{where} {aname}"
+                vec = _vec3(ax, "axis", awhere)
+                norm = float(np.linalg.norm(vec))
+                if norm < 1e-12:
+                    raise InputError(f"{awhere}: zero-length axis")
+                used = tuple((ax.findtext("coordinates") or "").split())
+                fn_elem = next((ch for ch in ax if ch.tag not in ("coordinates", "axis")), None)
+                if fn_elem is None:
+                    function = _Constant(0.0) if not used else _Unsupported("missing function")
+                else:
+                    function = _parse_function(fn_elem, awhere)
+                axes.append(TransformAxis(aname, vec / norm, used, function))
+            order = [a.name for a in axes]
+            expected = ["rotation1", "rotation2", "rotation3", "translation1", "translation2", "translation3"]
+            if order != expected:
+                raise InputError(f"{where}: SpatialTransform axes {order}; expected {expected}")
+        joint = Joint(name=name, kind=elem.tag, parent_frame=parent_ref, child_frame=child_ref,
+                      parent_body=parent_body, child_body=child_body, frames=frames, axes=tuple(axes),
+                      coordinates=tuple(coord_names), reverse=_bool(elem.findtext("reverse"), f"{where} reverse"))
+        joints[name] = joint
+        for c in (list(ce) if ce is not None else []):
+            cname = c.get("name")
+            cwhere = f"{where} coordinate {cname!r}"
+            if joint.kind == "CustomJoint":
+                rot = any(cname in a.coordinates for a in axes if a.is_rotation)
+                tra = any(cname in a.coordinates for a in axes if not a.is_rotation)
+                motion = {(True, False): "rotational", (False, True): "translational",
+                          (True, True): "coupled", (False, False): "unused"}[(rot, tra)]
+            elif joint.kind == "PinJoint":
+                motion = "rotational"
+            elif joint.kind == "SliderJoint":
+                motion = "translational"
+            else:
+                motion = (c.findtext("motion_type") or "unknown").strip().lower()
+            rng = tuple(_floats(c.findtext("range") or "0 0", 2, f"{cwhere} range"))
+            if cname in coords:
+                raise InputError(f"{where}: coordinate {cname!r} also belongs to joint {coords[cname].joint!r}")
+            coords[cname] = Coordinate(name=cname, joint=name, default_value=_number(c, "default_value", cwhere, 0.0),
+                                       range=rng, motion_type=motion,
+                                       locked=_bool(c.findtext("locked"), f"{cwhere} locked"),
+                                       clamped=_bool(c.findtext("clamped"), f"{cwhere} clamped"))
+
+    meshes: dict[str, ContactMeshSettings] = {}
+    for elem in _objects(model_elem, "ContactGeometrySet"):
+        if elem.tag != "Smith2018ContactMesh":
+            continue
+        name = elem.get("name")
+        where = f"{where_model}: contact mesh {name!r}"
+        frame = (elem.findtext("socket_frame") or "").strip()
+        if not (frame.startswith("/bodyset/") and frame.count("/") == 2) and frame != "/ground":
+            raise InputError(f"{where}: socket_frame {frame!r} is not a body; pfdea.opensim needs contact meshes "
+                             f"attached to a body (/bodyset/<name>)")
+        meshes[name] = ContactMeshSettings(
+            name=name, body="ground" if frame == "/ground" else frame.split("/")[2],
+            mesh_file=(elem.findtext("mesh_file") or "").strip(),
+            location_mm=_M_TO_MM * _vec3(elem, "location", where, (0, 0, 0)),
+            orientation_rad=_vec3(elem, "orientation", where, (0, 0, 0)),
+            scale_factors=_vec3(elem, "scale_factors", where, (1, 1, 1)),
+            elastic_modulus_mpa=_PA_TO_MPA * _number(elem, "elastic_modulus", where),
+            poissons_ratio=_number(elem, "poissons_ratio", where),
+            thickness_mm=_M_TO_MM * _number(elem, "thickness", where),
+            use_variable_thickness=_bool(elem.findtext("use_variable_thickness"), f"{where} use_variable_thickness"),
+            mesh_back_file=(elem.findtext("mesh_back_file") or "").strip(),
+            min_thickness_mm=_M_TO_MM * _number(elem, "min_thickness", where, 0.0),
+            max_thickness_mm=_M_TO_MM * _number(elem, "max_thickness", where, 0.0))
+
+    forces: dict[str, ContactSettings] = {}
+    for elem in _objects(model_elem, "ForceSet"):
+        if elem.tag != "Smith2018ArticularContactForce":
+            continue
+        name = elem.get("name")
+        where = f"{where_model}: contact force {name!r}"
+        refs = {}
+        for role in ("casting", "target"):
+            ref = (elem.findtext(f"socket_{role}_mesh") or "").strip()
+            key = ref.split("/")[-1]
+            if not ref.startswith("/contactgeometryset/") or key not in meshes:
+                raise InputError(f"{where}: socket_{role}_mesh {ref!r} is not a Smith2018ContactMesh of the "
+                                 f"ContactGeometrySet")
+            refs[role] = meshes[key]
+        formulation = (elem.findtext("elastic_foundation_formulation") or "linear").strip().lower()
+        if formulation not in ("linear", "nonlinear"):
+            raise InputError(f"{where}: elastic_foundation_formulation={formulation!r}; expected linear/nonlinear")
+        applies = elem.findtext("appliesForce")
+        forces[name] = ContactSettings(
+            name=name, casting=refs["casting"], target=refs["target"],
+            min_proximity_mm=_M_TO_MM * _number(elem, "min_proximity", where, 0.0),
+            max_proximity_mm=_M_TO_MM * _number(elem, "max_proximity", where, 0.01),
+            formulation=formulation,
+            lumped=_bool(elem.findtext("use_lumped_contact_model") or "true", f"{where} use_lumped_contact_model"),
+            applies_force=_bool(applies, f"{where} appliesForce") if applies is not None else True)
+    return OsimModel(path=str(path), name=model_elem.get("name") or "", bodies=bodies, joints=joints,
+                     coordinates=coords, contact_meshes=meshes, contact_forces=forces)
+
+
+def _as_model(model) -> OsimModel:
+    if isinstance(model, OsimModel):
+        return model
+    if isinstance(model, (str, Path)):
+        return read_model(model)
+    raise InputError(f"model: expected an OsimModel (read_model) or a path to a .osim file, "
+                     f"got {type(model).__name__}")
+
+
+def contact_settings(model, force: str = "pf_contact") -> ContactSettings:
+    """The JAM contact settings of one ``Smith2018ArticularContactForce`` of the model.
+
+    Examples
+    --------
+    >>> from pfdea.opensim import contact_settings
+    >>> from pfdea.paths import knee_geometry_dir
+    >>> s = contact_settings(knee_geometry_dir() / "lenhart2015.osim", "pf_contact")
+    >>> s.casting.mesh_file, s.E_mpa, s.nu, s.h_mm, s.max_proximity_mm
+    ('lenhart2015-R-patella-cartilage.stl', 10.0, 0.45, 6.0, 20.0)
+    """
+    model = _as_model(model)
+    if force not in model.contact_forces:
+        raise InputError(f"{model.path}: no Smith2018ArticularContactForce named {force!r}; the model has "
+                         f"{sorted(model.contact_forces)}")
+    return model.contact_forces[force]
+
+
+# ================================================================================================
+# poses
+# ================================================================================================
+def _lookup(coords, name, model, joint):
+    """Values of coordinate ``name`` from a mapping / Series / DataFrame, either column style."""
+    for key in (name, f"/jointset/{joint}/{name}/value"):
+        if isinstance(coords, pd.DataFrame):
+            if key in coords.columns:
+                return coords[key].to_numpy(dtype=float)
+        elif key in coords:
+            return np.asarray(coords[key], dtype=float)
+    return None
+
+
+def _degrees_flag(coords, in_degrees):
+    if in_degrees is not None:
+        if not isinstance(in_degrees, (bool, np.bool_)):
+            raise InputError(f"in_degrees={in_degrees!r}: use True, False or None")
+        return bool(in_degrees)
+    attrs = getattr(coords, "attrs", None)
+    if isinstance(attrs, dict) and "in_degrees" in attrs:
+        flag = attrs["in_degrees"]
+        if flag is None:
+            raise InputError(f"{attrs.get('path', 'coords')}: the storage does not say whether its angles are in "
+                             f"degrees (no inDegrees in its header); pass in_degrees=True or False")
+        return bool(flag)
+    return False
+
+
+def _joint_values(model: OsimModel, joint: Joint, coords, degrees: bool) -> dict:
+    """Coordinate name -> values (SI: rad, m) for the joint's coordinates."""
+    out = {}
+    missing = []
+    for name in joint.coordinates:
+        if coords is None:
+            values = np.asarray(model.coordinates[name].default_value, dtype=float)
+        else:
+            values = _lookup(coords, name, model, joint.name)
+            if values is None:
+                missing.append(name)
+                continue
+            if degrees and model.coordinates[name].motion_type == "rotational":
+                values = np.radians(values)
+        if not np.isfinite(values).all():
+            raise InputError(f"joint {joint.name!r}: coordinate {name!r} has NaN or infinite values")
+        out[name] = values
+    if missing:
+        raise InputError(f"joint {joint.name!r}: no value given for coordinate(s) {missing} "
+                         f"(pass coords=None for the model's default pose)")
+    return out
+
+
+def _joint_transform(model: OsimModel, joint: Joint, coords, degrees: bool) -> np.ndarray:
+    """(..., 4, 4) T_parentbody_childbody for one joint; the leading shape follows the coordinate arrays."""
+    if joint.reverse:
+        raise InputError(f"joint {joint.name!r}: reverse joints are not supported")
+    values = _joint_values(model, joint, coords, degrees)
+    shape = np.broadcast_shapes(*[np.shape(v) for v in values.values()]) if values else ()
+    X = np.broadcast_to(np.eye(4), shape + (4, 4)).copy()
+    if joint.kind == "CustomJoint":
+        R = np.broadcast_to(np.eye(3), shape + (3, 3)).copy()
+        p = np.zeros(shape + (3,))
+        for ax in joint.axes:
+            where = f"{model.path}: joint {joint.name!r} {ax.name}"
+            unknown = [c for c in ax.coordinates if c not in values]
+            if unknown:
+                raise InputError(f"{where}: uses coordinate(s) {unknown} that the joint does not define")
+            args = [np.broadcast_to(values[c], shape) for c in ax.coordinates]
+            if not args:
+                args = [np.zeros(shape)]
+            q = np.broadcast_to(ax.function(args, where), shape)
+            if ax.is_rotation:
+                R = R @ _rodrigues(ax.axis, q)
+            else:
+                p = p + _M_TO_MM * q[..., None] * ax.axis
+        X[..., :3, :3] = R
+        X[..., :3, 3] = p
+    elif joint.kind == "PinJoint":
+        (q,) = values.values()
+        X[..., :3, :3] = _rodrigues([0.0, 0.0, 1.0], np.broadcast_to(q, shape))
+    elif joint.kind == "SliderJoint":
+        (q,) = values.values()
+        X[..., 0, 3] = _M_TO_MM * np.broadcast_to(q, shape)
+    elif joint.kind != "WeldJoint":
+        raise InputError(f"{model.path}: joint {joint.name!r} is a {joint.kind}; pfdea.opensim rebuilds "
+                         f"CustomJoint, WeldJoint, PinJoint and SliderJoint poses only")
+    where = f"{model.path}: joint {joint.name!r}"
+    _, T_pb_F = _socket_body(joint.parent_frame, joint.frames, where)
+    _, T_cb_M = _socket_body(joint.child_frame, joint.frames, where)
+    return T_pb_F @ X @ _invert(T_cb_M)
+
+
+def _invert(T):
+    out = np.array(T, dtype=float, copy=True)
+    R = np.swapaxes(T[..., :3, :3], -1, -2)
+    out[..., :3, :3] = R
+    out[..., :3, 3] = -(R @ T[..., :3, 3, None])[..., 0]
+    return out
+
+
+def _coords_arg(coords):
+    if coords is None or isinstance(coords, (Mapping, pd.Series, pd.DataFrame)):
+        return coords
+    raise InputError(f"coords: expected a mapping of coordinate values, a pandas Series/DataFrame or None, "
+                     f"got {type(coords).__name__}")
+
+
+def joint_transform(model, joint: str, coords=None, in_degrees: bool | None = None) -> np.ndarray:
+    """``T_parent_child`` (mm) of one joint: child-body points into the parent-body frame.
+
+    Parameters
+    ----------
+    model : OsimModel or path
+    joint : str
+        Joint name, e.g. ``"pf_r"``.
+    coords : mapping, pandas.Series, pandas.DataFrame or None
+        Coordinate values in the storage's units (translations in m; angles in rad, or deg when
+        ``in_degrees``), keyed by coordinate name or ``/jointset/<joint>/<coord>/value``.  A
+        DataFrame (e.g. :func:`read_storage`) gives one transform per row.  ``None``: the model's
+        default pose (each coordinate's ``default_value``).  Every coordinate of the joint must be
+        given (no silent defaults).
+    in_degrees : bool, optional
+        Are rotational coordinates in degrees?  Default: ``coords.attrs["in_degrees"]`` (what the
+        storage header says) for a table or row from :func:`read_storage`, else ``False`` (radians,
+        OpenSim's internal unit).  Translational and coupled coordinates are never converted.
+
+    Returns
+    -------
+    numpy.ndarray
+        (4, 4), or (n, 4, 4) for a DataFrame of n rows.
+
+    Raises
+    ------
+    InputError
+        Unknown joint, a missing or non-finite coordinate, an unsupported joint type or transform
+        function (anything other than LinearFunction, Constant, MultiplierFunction), a storage
+        that does not say whether its angles are in degrees.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pfdea.opensim import read_model, joint_transform
+    >>> from pfdea.paths import knee_geometry_dir
+    >>> m = read_model(knee_geometry_dir() / "lenhart2015.osim")
+    >>> T = joint_transform(m, "pf_r", {"pf_flex_r": 90, "pf_rot_r": 0, "pf_tilt_r": 0,
+    ...                                 "pf_tx_r": 0, "pf_ty_r": 0, "pf_tz_r": 0}, in_degrees=True)
+    >>> np.round(T[:3, :3] @ [1.0, 0, 0], 6).tolist()   # flexion: -1 x pf_flex_r about z
+    [0.0, -1.0, 0.0]
+    """
+    model = _as_model(model)
+    if joint not in model.joints:
+        raise InputError(f"{model.path}: no joint named {joint!r}")
+    coords = _coords_arg(coords)
+    degrees = _degrees_flag(coords, in_degrees) if coords is not None else False
+    T = _joint_transform(model, model.joints[joint], coords, degrees)
+    if isinstance(coords, pd.DataFrame):
+        T = np.broadcast_to(T, (len(coords), 4, 4)).copy()
+    return T
+
+
+def _chain_to_ground(model: OsimModel, body: str) -> list:
+    chain, seen = [], set()
+    while body != "ground":
+        joint = model.joint_of_body(body)
+        if joint is None:
+            raise InputError(f"{model.path}: body {body!r} is not the child of any joint")
+        if body in seen:
+            raise InputError(f"{model.path}: the joints form a loop at body {body!r}")
+        seen.add(body)
+        chain.append(joint)
+        body = joint.parent_body
+    return chain
+
+
+def body_transform(model, to_body: str, from_body: str, coords=None, in_degrees: bool | None = None) -> np.ndarray:
+    """``T_to_from`` (mm) between two bodies of the model, through the joints that link them.
+
+    Only the joints on the path between the two bodies are evaluated, so only their coordinates are
+    needed.  Arguments as :func:`joint_transform`.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from pfdea.opensim import read_model, body_transform, joint_transform
+    >>> from pfdea.paths import knee_geometry_dir
+    >>> m = read_model(knee_geometry_dir() / "lenhart2015.osim")
+    >>> T = body_transform(m, "patella_r", "femur_distal_r")          # default pose
+    >>> bool(np.allclose(T @ joint_transform(m, "pf_r"), np.eye(4)))
+    True
+    """
+    model = _as_model(model)
+    for b in (to_body, from_body):
+        if b != "ground" and b not in model.bodies:
+            raise InputError(f"{model.path}: no body named {b!r}")
+    coords = _coords_arg(coords)
+    degrees = _degrees_flag(coords, in_degrees) if coords is not None else False
+    up_to, up_from = _chain_to_ground(model, to_body), _chain_to_ground(model, from_body)
+    # lowest common ancestor: the first body on from's chain that is also on to's chain
+    bodies_to = [to_body] + [j.parent_body for j in up_to]
+    bodies_from = [from_body] + [j.parent_body for j in up_from]
+    lca = next(b for b in bodies_from if b in bodies_to)
+    n = len(coords) if isinstance(coords, pd.DataFrame) else None
+
+    def down(chain, bodies):
+        T = np.eye(4) if n is None else np.broadcast_to(np.eye(4), (n, 4, 4)).copy()
+        for joint, child in zip(chain, bodies):
+            if child == lca:
+                break
+            T = _joint_transform(model, joint, coords, degrees) @ T
+        return T
+
+    T_lca_from = down(up_from, bodies_from)
+    T_lca_to = down(up_to, bodies_to)
+    return _invert(T_lca_to) @ T_lca_from
+
+
+# ================================================================================================
+# contact: the model's casting mesh on its target mesh, solved by pfdea.contact
+# ================================================================================================
+def _load_mesh(settings: ContactMeshSettings, geometry: Path):
+    from pfdea.mesh import load
+
+    path = geometry / settings.mesh_file
+    if not path.is_file():
+        raise InputError(f"{geometry}: the model's mesh file {settings.mesh_file!r} (contact mesh "
+                         f"{settings.name!r}) is not in this folder")
+    mesh, report = load(path, units="m", return_report=True)
+    if report.n_degenerate_faces_removed:
+        raise InputError(f"{path}: {report.n_degenerate_faces_removed} degenerate faces; JAM keeps them, so the "
+                         f"faces would no longer align with JAM's triangles; clean the mesh in both")
+    import trimesh
+
+    T = settings.T_body_mesh
+    vertices = (np.asarray(mesh.vertices) * settings.scale_factors) @ T[:3, :3].T + T[:3, 3]
+    return trimesh.Trimesh(vertices, np.asarray(mesh.faces), process=False), path
+
+
+class ContactModel:
+    """A model's JAM contact pair, ready to solve with pfdea (meshes loaded once).
+
+    Parameters
+    ----------
+    model : OsimModel or path
+    geometry : path
+        Folder holding the mesh files the model names.
+    force : str
+        The ``Smith2018ArticularContactForce`` to reproduce (default ``"pf_contact"``).
+
+    Attributes
+    ----------
+    settings : ContactSettings
+    casting, target : pfdea.contact.Cartilage
+        The casting (springs, e.g. patella) and target (e.g. femur) surfaces in their body frames
+        (mm), each with the mesh's uniform thickness.
+    material : pfdea.contact.Material
+        JAM's lumped material (mean E and nu; linear law, or the log law for "nonlinear").
+    mesh_paths : dict
+        ``{"casting": path, "target": path}`` of the files read.
+
+    Notes
+    -----
+    Refused (``InputError``), because pfdea would not compute what JAM computes:
+    ``use_variable_thickness`` (JAM's own thickness rule from ``mesh_back_file``), and a
+    non-lumped model whose two meshes have different materials, and ``min_proximity > 0``.  JAM's
+    pressure is zero for a proximity <= 0, so ``min_proximity <= 0`` changes no pressure; springs
+    are searched up to ``max_proximity`` (``max_depth_mm`` of :func:`pfdea.contact.solve`).
+    """
+
+    def __init__(self, model, geometry, force: str = "pf_contact"):
+        from pfdea.contact import Cartilage
+
+        self.model = _as_model(model)
+        self.settings = contact_settings(self.model, force)
+        s = self.settings
+        geometry = Path(geometry)
+        if not geometry.is_dir():
+            raise InputError(f"geometry: {geometry} is not a folder")
+        for mesh in (s.casting, s.target):
+            if mesh.use_variable_thickness:
+                raise InputError(f"{self.model.path}: contact mesh {mesh.name!r} uses variable thickness "
+                                 f"(from {mesh.mesh_back_file!r}); pfdea.opensim reproduces uniform thickness only")
+            if not mesh.thickness_mm > 0:
+                raise InputError(f"{self.model.path}: contact mesh {mesh.name!r} thickness must be > 0")
+        if not s.lumped and (s.casting.elastic_modulus_mpa != s.target.elastic_modulus_mpa
+                             or s.casting.poissons_ratio != s.target.poissons_ratio):
+            raise InputError(f"{self.model.path}: contact force {s.name!r} is not lumped and its meshes have "
+                             f"different materials; pfdea's single-material springs cannot reproduce that")
+        if s.min_proximity_mm > 0:
+            raise InputError(f"{self.model.path}: contact force {s.name!r} has min_proximity "
+                             f"{s.min_proximity_mm / _M_TO_MM:g} m > 0; pfdea.opensim reproduces min_proximity <= 0 "
+                             f"only (JAM's pressure is zero for proximity <= 0 either way)")
+        if not s.max_proximity_mm > 0:
+            raise InputError(f"{self.model.path}: contact force {s.name!r}: max_proximity must be > 0")
+        self.material = s.material
+        cast, cast_path = _load_mesh(s.casting, geometry)
+        targ, targ_path = _load_mesh(s.target, geometry)
+        self.casting = Cartilage(cast, np.full(len(cast.faces), s.casting.thickness_mm), name=s.casting.name)
+        self.target = Cartilage(targ, np.full(len(targ.faces), s.target.thickness_mm), name=s.target.name)
+        self.mesh_paths = {"casting": cast_path, "target": targ_path}
+
+    def pose(self, coords, in_degrees: bool | None = None) -> np.ndarray:
+        """``T_target_casting`` (mm): the casting body in the target body's frame (see :func:`body_transform`)."""
+        return body_transform(self.model, self.settings.target.body, self.settings.casting.body, coords, in_degrees)
+
+    def solve(self, coords=None, hit_rule: str = "first", T=None, in_degrees: bool | None = None,
+              engine: str | None = None):
+        """:class:`pfdea.contact.ContactResult` of one pose, in the target body's frame.
+
+        ``coords`` is one row of coordinate values (or pass ``T = T_target_casting`` directly);
+        ``hit_rule="first"`` is JAM's rule (the first hit along the ray), ``"facing"`` pfdea's
+        default; ``engine`` the ray engine (see :func:`pfdea.contact.solve`).
+        """
+        from pfdea.contact import solve
+
+        if T is None:
+            if isinstance(coords, pd.DataFrame):
+                raise InputError("ContactModel.solve: coords is a table; pass one row (table.iloc[i]) or use run()")
+            T = self.pose(coords, in_degrees)
+        return solve(self.casting.transformed(T), self.target, self.material, method="ray",
+                     max_depth_mm=self.settings.max_proximity_mm, hit_rule=hit_rule, engine=engine)
+
+    def frame_stats(self, result) -> dict:
+        """JAM's summary of one result: area, force magnitude, plain mean and max pressure, COP.
+
+        JAM's definitions (OpenSim JAM ``Smith2018ArticularContactForce``): contact area = summed
+        area of the casting triangles with pressure > 0; mean pressure = plain mean over those
+        triangles (not area weighted); force = magnitude of ``sum(p A (-n_casting))``; centre of
+        pressure = ``sum(p A c) / sum(p A)`` in the casting mesh's frame.  Also pfdea's
+        area-weighted mean (``sum(p A) / sum(A)``).  Without contact: area, force, means and max
+        are 0, the centre of pressure NaN (it does not exist).
+        """
+        p = result.stress
+        on = p > 0
+        A = result.areas
+        load = p * A
+        total = float(load.sum())
+        force = np.linalg.norm(-(load[:, None] * result.normals).sum(axis=0))
+        centres = self.casting.centers  # unposed: the casting body frame
+        T_mesh_body = _invert(self.settings.casting.T_body_mesh)
+        centres = centres @ T_mesh_body[:3, :3].T + T_mesh_body[:3, 3]
+        cop = (load @ centres) / total if total > 0 else np.full(3, np.nan)
+        area = float(A[on].sum())
+        return {"area_mm2": area, "force_n": float(force),
+                "mean_mpa": float(p[on].mean()) if on.any() else 0.0,
+                "max_mpa": float(p.max(initial=0.0)),
+                "mean_area_weighted_mpa": total / area if area > 0 else 0.0,
+                "force_sum_n": total, "n_contact_faces": int(on.sum()),
+                "n_over_thickness": int(result.n_over_thickness),
+                "cop_x_mm": float(cop[0]), "cop_y_mm": float(cop[1]), "cop_z_mm": float(cop[2])}
+
+    def run(self, states, hit_rule: str = "first", in_degrees: bool | None = None, facets=None,
+            frames=None, engine: str | None = None) -> pd.DataFrame:
+        """Solve every row of a states / coordinates table: one row of :meth:`frame_stats` per frame.
+
+        All frames go through :func:`pfdea.contact.solve_trajectory` in one call (each frame gives
+        what :meth:`solve` gives; the columns have :meth:`frame_stats`'s definitions).
+
+        Parameters
+        ----------
+        states : pandas.DataFrame or path
+            A table from :func:`read_storage` (either column style, degrees or radians as its
+            header says) with a ``time`` column.
+        hit_rule : {"first", "facing"}
+        in_degrees : bool, optional
+            Override the storage's ``inDegrees``.
+        facets : (n_casting_faces,) array of "medial"/"lateral", optional
+            Add per-facet columns (``lateral_area_mm2``, ``lateral_mean_mpa``, ``lateral_peak_mpa``,
+            ``lateral_force_n`` (sum of p A), ``lateral_cop_x_mm``.., and the same for ``medial``),
+            as :func:`pfdea.facets.summarize` defines them; centres of pressure in the casting mesh
+            frame, NaN where the facet carries no load.
+        frames : array of int, optional
+            Row positions to solve (default all).
+        engine : {"embree", "exact"}, optional
+            Ray engine of :func:`pfdea.contact.solve` (default: its default).
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``frame``, ``time`` and the :meth:`frame_stats` columns; ``attrs["settings"]`` holds
+            the contact settings, ``attrs["seconds"]`` the run time, ``attrs["warnings"]`` the
+            trajectory's warnings (e.g. springs deeper than ``max_proximity``).
+        """
+        table = read_storage(states) if isinstance(states, (str, Path)) else states
+        if not isinstance(table, pd.DataFrame):
+            raise InputError(f"states: expected a DataFrame from read_storage or a path, got {type(table).__name__}")
+        if "time" not in table.columns:
+            raise InputError(f"{table.attrs.get('path', 'states')}: no 'time' column")
+        rows = np.arange(len(table)) if frames is None else np.asarray(frames, dtype=int)
+        if len(rows) and (rows.min() < 0 or rows.max() >= len(table)):
+            raise InputError(f"frames: positions must lie in 0..{len(table) - 1}")
+        if facets is not None:
+            facets = np.asarray(facets)
+            if facets.shape != (self.casting.n_faces,):
+                raise InputError(f"facets: shape {facets.shape}, expected ({self.casting.n_faces},)")
+        from pfdea.contact import solve_trajectory
+
+        t0 = _time.perf_counter()
+        Ts = np.asarray(self.pose(table.iloc[rows], in_degrees)).reshape(len(rows), 4, 4)
+        traj = solve_trajectory(self.casting, self.target, self.material, Ts, labels=facets, progress=False,
+                                method="ray", max_depth_mm=self.settings.max_proximity_mm, hit_rule=hit_rule,
+                                engine=engine)
+        f = traj.frames
+        T_mesh_body = _invert(self.settings.casting.T_body_mesh)
+
+        def in_casting_mesh(cop, force):
+            """Centres of pressure from the target body frame to the casting mesh frame; NaN without load."""
+            R, t = Ts[:, :3, :3], Ts[:, :3, 3]
+            local = np.einsum("kji,kj->ki", R, cop - t)          # R^T (c - t): casting body frame
+            local = local @ T_mesh_body[:3, :3].T + T_mesh_body[:3, 3]
+            return np.where((force > 0)[:, None], local, np.nan)
+
+        force_vec = f[["force_x_n", "force_y_n", "force_z_n"]].to_numpy()
+        area = f["area_mm2"].to_numpy()
+        force_sum = f["force_n"].to_numpy()
+        cop = in_casting_mesh(f[["cop_x", "cop_y", "cop_z"]].to_numpy(), force_sum)
+        df = pd.DataFrame({
+            "frame": rows.astype(int), "time": table["time"].to_numpy(dtype=float)[rows],
+            "area_mm2": area, "force_n": np.linalg.norm(force_vec, axis=1), "mean_mpa": f["mean_mpa"].to_numpy(),
+            "max_mpa": f["peak_mpa"].to_numpy(),
+            "mean_area_weighted_mpa": np.divide(force_sum, area, out=np.zeros_like(area), where=area > 0),
+            "force_sum_n": force_sum, "n_contact_faces": f["n_faces"].to_numpy(dtype=int),
+            "n_over_thickness": f["n_over_thickness"].to_numpy(dtype=int),
+            "cop_x_mm": cop[:, 0], "cop_y_mm": cop[:, 1], "cop_z_mm": cop[:, 2]})
+        if facets is not None:
+            for facet in ("lateral", "medial"):
+                part = traj.facets[traj.facets["facet"] == facet].sort_values("frame")
+                fcop = in_casting_mesh(part[["cop_x", "cop_y", "cop_z"]].to_numpy(), part["force_n"].to_numpy())
+                df[f"{facet}_area_mm2"] = part["area_mm2"].to_numpy()
+                df[f"{facet}_mean_mpa"] = part["mean_mpa"].to_numpy()
+                df[f"{facet}_peak_mpa"] = part["peak_mpa"].to_numpy()
+                df[f"{facet}_force_n"] = part["force_n"].to_numpy()
+                for k, axis in enumerate("xyz"):
+                    df[f"{facet}_cop_{axis}_mm"] = fcop[:, k]
+        df.attrs.update({"settings": self.settings.as_dict(), "hit_rule": hit_rule, "engine": traj.engine,
+                         "seconds": _time.perf_counter() - t0, "states": table.attrs.get("path"),
+                         "model": self.model.path, "meshes": {k: str(v) for k, v in self.mesh_paths.items()},
+                         "warnings": list(traj.warnings)})
+        return df
+
+
+def compare_hit_rules(model: ContactModel, states, frames=None, in_degrees: bool | None = None,
+                      max_normal_dot: float | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
+    """JAM's hit rule (``"first"``) against pfdea's default (``"facing"``), frame by frame and face by face.
+
+    Parameters
+    ----------
+    model : ContactModel
+    states : pandas.DataFrame or path
+        Coordinates table (:func:`read_storage`).
+    frames : array of int, optional
+        Row positions (default all).
+    in_degrees : bool, optional
+        Override the storage's ``inDegrees``.
+    max_normal_dot : float, optional
+        The facing rule's threshold (default :data:`pfdea.contact.SEED_THRESHOLD`, -0.7).
+
+    Returns
+    -------
+    per_frame : pandas.DataFrame
+        ``frame``, ``time``, area and force (``force_n``: magnitude of the force vector) of both
+        rules (``*_first``, ``*_facing``), their differences (``d_area_mm2``, ``d_force_n`` = first
+        - facing) and the counts of differing faces by reason.
+    per_face : pandas.DataFrame
+        One row per (frame, casting face) whose spring differs: ``frame``, ``face``,
+        ``depth_first_mm``, ``depth_facing_mm`` (0 = no spring), ``n_dot`` (``n_casting . n_target``
+        at the first hit) and ``reason``: ``"grazing"`` (the first hit faces the casting face but
+        at ``n_dot >= max_normal_dot``, refused by the facing rule), ``"back-facing"`` (the first
+        hit is a triangle seen from behind, ``n_dot >= 0``: the facing rule passes through it),
+        or ``"other"``.
+
+    Examples
+    --------
+    >>> from pfdea.opensim import ContactModel, compare_hit_rules, read_storage
+    >>> from pfdea.paths import knee_geometry_dir
+    >>> d = knee_geometry_dir()
+    >>> cm = ContactModel(d / "lenhart2015.osim", d)
+    >>> per_frame, per_face = compare_hit_rules(cm, read_storage(d / "passive_flexion_states.sto"), frames=[0])
+    >>> int(per_frame["n_faces_differ"].iloc[0]), len(per_face)
+    (0, 0)
+    """
+    from pfdea.contact import SEED_THRESHOLD, solve
+
+    if not isinstance(model, ContactModel):
+        raise InputError(f"model: expected a ContactModel, got {type(model).__name__}")
+    threshold = SEED_THRESHOLD if max_normal_dot is None else float(max_normal_dot)
+    table = read_storage(states) if isinstance(states, (str, Path)) else states
+    rows = np.arange(len(table)) if frames is None else np.asarray(frames, dtype=int)
+    Ts = model.pose(table.iloc[rows], in_degrees)
+    target_normals = model.target.normals
+    per_frame, per_face = [], []
+    for i, T in zip(rows, Ts):
+        first = model.solve(T=T, hit_rule="first")
+        facing = solve(model.casting.transformed(T), model.target, model.material, method="ray",
+                       max_depth_mm=model.settings.max_proximity_mm, max_normal_dot=threshold, hit_rule="facing")
+        differ = np.flatnonzero((first.in_contact != facing.in_contact) | (first.partner != facing.partner)
+                                | (np.abs(first.depth - facing.depth) > 1e-9))
+        n_dot = np.full(len(differ), np.nan)
+        hit = first.partner[differ] >= 0
+        n_dot[hit] = np.einsum("ij,ij->i", first.normals[differ[hit]], target_normals[first.partner[differ[hit]]])
+        reason = np.where(n_dot >= 0, "back-facing", np.where(n_dot >= threshold, "grazing", "other"))
+        sa, sb = model.frame_stats(first), model.frame_stats(facing)
+        per_frame.append({"frame": int(i), "time": float(table["time"].iloc[i]),
+                          "area_mm2_first": sa["area_mm2"], "area_mm2_facing": sb["area_mm2"],
+                          "force_n_first": sa["force_n"], "force_n_facing": sb["force_n"],
+                          "d_area_mm2": sa["area_mm2"] - sb["area_mm2"], "d_force_n": sa["force_n"] - sb["force_n"],
+                          "n_faces_differ": len(differ), "n_grazing": int((reason == "grazing").sum()),
+                          "n_back_facing": int((reason == "back-facing").sum()),
+                          "n_other": int((reason == "other").sum())})
+        for k, face in enumerate(differ):
+            per_face.append({"frame": int(i), "face": int(face), "depth_first_mm": float(first.depth[face]),
+                             "depth_facing_mm": float(facing.depth[face]), "n_dot": float(n_dot[k]),
+                             "reason": str(reason[k])})
+    columns = ["frame", "face", "depth_first_mm", "depth_facing_mm", "n_dot", "reason"]
+    return pd.DataFrame(per_frame), pd.DataFrame(per_face, columns=columns)
+
+
+def facet_labels(model: ContactModel, side: str | None = None) -> np.ndarray:
+    """Medial / lateral label of each casting (patellar) face, from the OpenSim body axes.
+
+    The four landmarks of :func:`pfdea.facets.patellar_frame` are taken as the extreme vertices of
+    the unposed patellar articular surface along the OpenSim body axes (Y superior, Z to the
+    subject's right: lateral for a right knee): superior = max Y, inferior = min Y, and
+    lateral / medial = max / min Z (right knee) or min / max Z (left knee); the division plane
+    is then the seed's (App. B.1.3).  This is a reproducible stand-in for landmarks picked by
+    hand.
+
+    Parameters
+    ----------
+    model : ContactModel
+    side : {"R", "L"}, optional
+        Default from the casting body's name (``*_r`` / ``*_l``).
+
+    Examples
+    --------
+    >>> from pfdea.opensim import ContactModel, facet_labels
+    >>> from pfdea.paths import knee_geometry_dir
+    >>> d = knee_geometry_dir()
+    >>> labels = facet_labels(ContactModel(d / "lenhart2015.osim", d))
+    >>> sorted(set(labels.tolist())), len(labels)
+    (['lateral', 'medial'], 6052)
+    """
+    from pfdea.facets import label_facets, patellar_frame
+
+    if not isinstance(model, ContactModel):
+        raise InputError(f"model: expected a ContactModel, got {type(model).__name__}")
+    body = model.settings.casting.body
+    if side is None:
+        if body.lower().endswith("_r"):
+            side = "R"
+        elif body.lower().endswith("_l"):
+            side = "L"
+        else:
+            raise InputError(f"facet_labels: cannot tell the side from body {body!r}; pass side='R' or 'L'")
+    v = np.asarray(model.casting.surface.vertices)
+    sup, inf = v[np.argmax(v[:, 1])], v[np.argmin(v[:, 1])]
+    right, left = v[np.argmax(v[:, 2])], v[np.argmin(v[:, 2])]
+    lat, med = (right, left) if side == "R" else (left, right)
+    frame = patellar_frame(sup, inf, med, lat, side=side)
+    return label_facets(model.casting, frame, side=side)
+
+
+def _jam_columns(forces: pd.DataFrame, force: str) -> dict:
+    """JAM output column names of one contact force (``<force>.casting.total.*`` or ``<force>.casting.*``)."""
+    source = forces.attrs.get("path", "forces")
+    wanted = ("contact_area", "mean_pressure", "max_pressure", "contact_force_x", "contact_force_y",
+              "contact_force_z", "center_of_pressure_x", "center_of_pressure_y", "center_of_pressure_z")
+    for prefix in (f"{force}.casting.total.", f"{force}.casting."):
+        if all(prefix + w in forces.columns for w in wanted[:6]):
+            return {w: prefix + w for w in wanted if prefix + w in forces.columns}
+    raise InputError(f"{source}: no JAM contact outputs of {force!r} (expected columns such as "
+                     f"{force}.casting.total.contact_area, .mean_pressure, .max_pressure, .contact_force_x/y/z)")
+
+
+def compare_with_jam(states, forces, model, geometry, force: str = "pf_contact",
+                     hit_rule: str = "first", engine: str | None = None) -> pd.DataFrame:
+    """pfdea's contact on every frame of a JAM forward simulation, beside JAM's own outputs.
+
+    Each frame of ``states`` poses the model's casting mesh on its target mesh (the joints between
+    their bodies, :func:`body_transform`); :func:`pfdea.contact.solve` computes the springs with
+    the model's contact settings (:func:`contact_settings`: meshes, lumped E and nu, thicknesses,
+    proximity range) and JAM's hit rule; the results are summarised with JAM's definitions
+    (:meth:`ContactModel.frame_stats`).  JAM's values are read from the forces file and converted
+    to mm^2, N and MPa.  Nothing here is specific to one motion: any JAM forward simulation of the
+    model with its states and ForceReporter files can be given.
+
+    Parameters
+    ----------
+    states : pandas.DataFrame or path
+        JAM's ``*_states.sto`` (or any coordinates table) read by :func:`read_storage`.
+    forces : pandas.DataFrame or path
+        JAM's ``*_ForceReporter_forces.sto`` with the contact force's outputs, same frames.
+    model : OsimModel, path or ContactModel
+        The model; a :class:`ContactModel` (meshes already loaded) is used as it is.
+    geometry : path
+        Folder holding the model's mesh files (not used when ``model`` is a ContactModel).
+    force : str
+        Contact force to reproduce (default ``"pf_contact"``; must match a given ContactModel).
+    hit_rule : {"first", "facing"}
+        ``"first"`` (JAM's); ``"facing"`` gives pfdea's default for comparison.
+    engine : {"embree", "exact"}, optional
+        Ray engine of :func:`pfdea.contact.solve` (default: its default).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per frame: ``frame``, ``time``, pfdea's ``area_mm2``, ``force_n`` (magnitude of the
+        force vector), ``mean_mpa`` (plain mean over faces with pressure > 0), ``max_mpa``,
+        ``mean_area_weighted_mpa`` (pfdea's), ``force_sum_n``, ``n_contact_faces``,
+        ``n_over_thickness``, ``cop_x_mm``.. (casting mesh frame); JAM's ``jam_area_mm2``,
+        ``jam_force_n``, ``jam_mean_mpa``, ``jam_max_mpa``, ``jam_cop_x_mm``..; attrs: settings,
+        sources and run time (``attrs["seconds"]``).
+
+    Raises
+    ------
+    InputError
+        Files that cannot be read, frames whose times differ between the two files, a forces file
+        without the contact force's outputs, and everything :class:`ContactModel` refuses.
+
+    Examples
+    --------
+    >>> from pfdea.opensim import read_storage, compare_with_jam
+    >>> from pfdea.paths import knee_geometry_dir
+    >>> d = knee_geometry_dir()
+    >>> st = read_storage(d / "passive_flexion_states.sto").iloc[[0, 250]]
+    >>> fo = read_storage(d / "passive_flexion_ForceReporter_forces.sto").iloc[[0, 250]]
+    >>> cmp = compare_with_jam(st, fo, d / "lenhart2015.osim", d)
+    >>> bool((relative_errors(cmp).abs().max() < 0.005).all())
+    True
+    """
+    states = read_storage(states) if isinstance(states, (str, Path)) else states
+    forces = read_storage(forces) if isinstance(forces, (str, Path)) else forces
+    for name, table in (("states", states), ("forces", forces)):
+        if not isinstance(table, pd.DataFrame):
+            raise InputError(f"{name}: expected a DataFrame from read_storage or a path, got {type(table).__name__}")
+        if "time" not in table.columns:
+            raise InputError(f"{table.attrs.get('path', name)}: no 'time' column")
+    if len(states) != len(forces) or not np.allclose(states["time"].to_numpy(), forces["time"].to_numpy(),
+                                                     rtol=0, atol=1e-9):
+        raise InputError(f"{states.attrs.get('path', 'states')} and {forces.attrs.get('path', 'forces')}: the "
+                         f"frames differ ({len(states)} vs {len(forces)} rows, or different times)")
+    cols = _jam_columns(forces, force)
+    contact = model if isinstance(model, ContactModel) else ContactModel(model, geometry, force)
+    if contact.settings.name != force:
+        raise InputError(f"compare_with_jam: the ContactModel reproduces {contact.settings.name!r}, not {force!r}")
+    df = contact.run(states, hit_rule=hit_rule, engine=engine)
+    jam_f = np.linalg.norm(forces[[cols[f"contact_force_{c}"] for c in "xyz"]].to_numpy(dtype=float), axis=1)
+    df["jam_area_mm2"] = _M2_TO_MM2 * forces[cols["contact_area"]].to_numpy(dtype=float)
+    df["jam_force_n"] = jam_f
+    df["jam_mean_mpa"] = _PA_TO_MPA * forces[cols["mean_pressure"]].to_numpy(dtype=float)
+    df["jam_max_mpa"] = _PA_TO_MPA * forces[cols["max_pressure"]].to_numpy(dtype=float)
+    for c in "xyz":
+        key = f"center_of_pressure_{c}"
+        df[f"jam_cop_{c}_mm"] = _M_TO_MM * forces[cols[key]].to_numpy(dtype=float) if key in cols else np.nan
+    df.attrs["forces"] = forces.attrs.get("path")
+    df.attrs["jam_columns"] = cols
+    return df
+
+
+def relative_errors(comparison: pd.DataFrame) -> pd.DataFrame:
+    """``pfdea / JAM - 1`` of the four compared quantities, on the frames where JAM reports contact.
+
+    Parameters
+    ----------
+    comparison : pandas.DataFrame
+        From :func:`compare_with_jam`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns ``area_mm2``, ``force_n``, ``mean_mpa``, ``max_mpa`` (fractions, not %), indexed by
+        ``frame``; frames where JAM's contact area is 0 are left out (no relative error exists).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from pfdea.opensim import relative_errors
+    >>> c = pd.DataFrame({"frame": [0, 1], "area_mm2": [10.1, 0], "jam_area_mm2": [10.0, 0],
+    ...                   "force_n": [2, 0], "jam_force_n": [2, 0], "mean_mpa": [1, 0],
+    ...                   "jam_mean_mpa": [1, 0], "max_mpa": [1, 0], "jam_max_mpa": [1, 0]})
+    >>> relative_errors(c).round(4).to_dict("list")
+    {'area_mm2': [0.01], 'force_n': [0.0], 'mean_mpa': [0.0], 'max_mpa': [0.0]}
+    """
+    missing = [c for k, v in JAM_QUANTITIES.items() for c in (k, v) if c not in comparison.columns]
+    if missing:
+        raise InputError(f"comparison: missing columns {missing} (expected the table of compare_with_jam)")
+    on = comparison["jam_area_mm2"].to_numpy(dtype=float) > 0
+    sub = comparison[on]
+    out = pd.DataFrame({k: sub[k].to_numpy(dtype=float) / sub[v].to_numpy(dtype=float) - 1.0
+                        for k, v in JAM_QUANTITIES.items()},
+                       index=sub["frame"] if "frame" in sub.columns else sub.index)
+    return out
