@@ -1,4 +1,4 @@
-"""Where pfdea's files live: the project's data folders and the shared real knee geometry.
+"""Where pfdea's files live: the repository's data folders and the shipped real knee (package data).
 
 All paths are derived from the installed package location (pfdea is installed editable from its
 repository), so notebooks, the command line and tests never need absolute paths.

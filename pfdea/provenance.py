@@ -5,6 +5,7 @@ collaborator can tell exactly what produced a number.
 """
 from __future__ import annotations
 
+import datetime
 import hashlib
 import json
 import platform
@@ -99,6 +100,7 @@ def save_table(
         "python": platform.python_version(),
         "parameters": dict(parameters or {}),
         "inputs_sha256": hashed,
+        "created_utc": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ"),
         "warnings": [str(w) for w in warnings],
         "rows": int(len(df)),
         "columns": [str(c) for c in df.columns],

@@ -293,7 +293,6 @@ def test_split_bad_input():
 LENHART = knee_geometry_dir()
 
 
-@pytest.mark.skipif(LENHART is None, reason="../shared/data/knee-geometry/lenhart2015 not present")
 def test_lenhart_files_load_in_mm_and_pass_as_articular_sheets():
     expected = {"patella-bone": (17308, True), "patella-cartilage": (6052, False),
                 "femur-cartilage": (29782, False), "femur-subchondral-bone": (19229, False)}
@@ -498,7 +497,6 @@ def test_check_cartilage_size():
         check_cartilage_size(sheet, min_faces=-1)
 
 
-@pytest.mark.skipif(LENHART is None, reason="Lenhart 2015 knee not present")
 def test_lenhart_sheets_are_diagnosed_as_open_sheets():
     for name in ("patella-cartilage", "femur-cartilage"):
         mesh = load(LENHART / f"lenhart2015-R-{name}.stl", units="m")

@@ -145,8 +145,6 @@ def test_match_mr_to_ct_real_patella():
     6-landmark start to within 0.1 mm and 0.2 degrees, with 0.1 mm noise on a differently
     triangulated fixed (CT) surface."""
     mr = load_real_patella()
-    if mr is None:
-        pytest.skip("real knee geometry (../shared/data/knee-geometry) not present")
     assert 20 < mr.extents.max() < 80  # mm
     case = patella_case(mr, rotation_deg=4.0, translation_mm=3.0, surface_noise_mm=0.1,
                         landmark_noise_mm=1.0, seed=23)

@@ -71,19 +71,11 @@ def cube_pose_errors(n_poses: int = 1000, noise_mm: float = 0.02, n_per_face: in
     return out
 
 
-def load_real_patella() -> trimesh.Trimesh | None:
-    """The Lenhart 2015 right patella bone in mm, or None when the geometry is absent."""
-    d = knee_geometry_dir()
-    if d is None:
-        return None
-    path = d / "lenhart2015-R-patella-bone.stl"
-    try:
-        from pfdea.mesh import load
-    except ImportError:  # pfdea.mesh not available: plain trimesh, metres -> mm
-        mesh = trimesh.load(path, force="mesh")
-        mesh.apply_scale(1000.0)
-        return mesh
-    return load(path, units="m")
+def load_real_patella() -> trimesh.Trimesh:
+    """The Lenhart 2015 right patella bone in mm (shipped with pfdea)."""
+    from pfdea.mesh import load
+
+    return load(knee_geometry_dir() / "lenhart2015-R-patella-bone.stl", units="m")
 
 
 def patella_case(mesh: trimesh.Trimesh, rotation_deg: float = 4.0, translation_mm: float = 3.0,
@@ -194,9 +186,6 @@ def run(n_poses: int = 1000, seed: int = 0, print_fn=print) -> dict:
              f"(10000 frames); joint_angles {res['joint_angles_us_per_call']:.0f} us/call")
 
     mesh = load_real_patella()
-    if mesh is None:
-        print_fn("kinematics: real patella ICP skipped (knee geometry not present)")
-        return res
     case = patella_case(mesh, seed=seed)
     init = landmark_transform(np.array(list(case["landmarks_mr"].values())),
                               np.array(list(case["landmarks_ct"].values())))

@@ -296,11 +296,11 @@ def _extra_row(seed: int, k: int) -> dict:
     st = {m: v[g] for m, v in TABLE_5_2_5_3.items()}
     one = lambda m, **b: float(_candidates(rng, 1, 1, *st[m], **b)[0, 0])   # noqa: E731
     height, weight = round(one("height"), 1), round(one("weight", lo=40.0), 1)
-    sub = {m: int(round(one(m, lo=0.0))) for m in ("womac_physical_function", "womac_pain", "womac_stiffness")}
+    sub = {m: round(one(m, lo=0.0)) for m in ("womac_physical_function", "womac_pain", "womac_stiffness")}
     flex, ext = round(one("flexion_rom", hi=155.0), 1), round(one("extension_rom"), 1)
     n_group = len(CONTROL_IDS) if group == "control" else len(OA_IDS)
     return {"id": extra_subject_id(k), "group": group,
-            "side": "L" if rng.random() < 5 / 11 else "R", "age": int(round(one("age"))),
+            "side": "L" if rng.random() < 5 / 11 else "R", "age": round(one("age")),
             "female": int(rng.random() < FEMALES[group] / n_group), "height": height, "weight": weight,
             "bmi": round(weight / (height / 100) ** 2, 1), "womac_total": sum(sub.values()), **sub,
             "adls": round(one("adls", hi=70.0), 1),

@@ -91,7 +91,7 @@ def thickness_figure(patella, h_patella, femur, h_femur, labels, vmax=None, femu
     import matplotlib.pyplot as plt
 
     vmax = float(max(np.percentile(h_patella, 99), np.percentile(h_femur, 99))) if vmax is None else vmax
-    fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), gridspec_kw={"width_ratios": [1, 1.5, 1]})
+    fig, axes = plt.subplots(1, 3, figsize=(15, 4.8), gridspec_kw={"width_ratios": [1, 1.5, 1]}, layout="constrained")
     face_map(axes[0], patella, h_patella, axes=frontal_axes, vmin=0, vmax=vmax, label="thickness (mm)")
     _frontal_labels(axes[0], "A) patellar cartilage thickness\n(ray to the patella bone)")
     front = np.asarray(femur.face_normals)[:, 0] > 0          # faces seen from the front (+x anterior)
@@ -107,7 +107,6 @@ def thickness_figure(patella, h_patella, femur, h_femur, labels, vmax=None, femu
     code = (np.asarray(labels) == "lateral").astype(float)
     face_map(axes[2], patella, code, axes=frontal_axes, cmap="coolwarm", vmin=-0.5, vmax=1.5, colorbar=False)
     _frontal_labels(axes[2], "C) patellar facets: lateral (red), medial (blue)")
-    fig.tight_layout()
     return fig
 
 
@@ -145,7 +144,7 @@ def comparison_figure(comparison: pd.DataFrame, flexion_deg, hold_s: float | Non
     err = relative_errors(comparison)
     on = comparison["jam_area_mm2"].to_numpy() > 0
     held = (comparison["time"].to_numpy() <= hold_s) if hold_s is not None else np.zeros(len(flex), bool)
-    fig, axes = plt.subplots(2, 4, figsize=(16, 6.5), sharex=True, gridspec_kw={"height_ratios": [1.4, 1]})
+    fig, axes = plt.subplots(2, 4, figsize=(16, 6.5), sharex=True, gridspec_kw={"height_ratios": [1.4, 1]}, layout="constrained")
     for k, (col, title) in enumerate(_QUANTITIES):
         ax = axes[0, k]
         order = np.argsort(flex, kind="stable")
@@ -168,7 +167,6 @@ def comparison_figure(comparison: pd.DataFrame, flexion_deg, hold_s: float | Non
         ax2.set_ylabel("pfdea / JAM - 1 (%)" if k == 0 else "")
         ax2.set_title(f"relative error per frame: worst {100 * worst:.4f} %\n(criterion +/- {100 * tolerance:g} %)",
                       fontsize=9)
-    fig.tight_layout()
     return fig
 
 
@@ -189,7 +187,7 @@ def stress_maps_figure(contact, results, titles, vmax=None):
         raise InputError("stress_maps_figure: give one title per result (and at least one result)")
     vmax = max(float(r.stress.max(initial=0.0)) for r in results) if vmax is None else vmax
     surface = contact.casting.surface
-    fig, axes = plt.subplots(1, len(results), figsize=(3.6 * len(results) + 1, 4.2))
+    fig, axes = plt.subplots(1, len(results), figsize=(3.6 * len(results) + 1, 4.2), layout="constrained")
     axes = np.atleast_1d(axes)
     for k, (ax, r, title) in enumerate(zip(axes, results, titles)):
         face_map(ax, surface, r.stress, axes=frontal_axes, vmin=0, vmax=vmax, mask=r.stress > 0,
@@ -197,7 +195,6 @@ def stress_maps_figure(contact, results, titles, vmax=None):
         _frontal_labels(ax, title)
         if k:
             ax.set_ylabel("")
-    fig.tight_layout()
     return fig
 
 
@@ -225,7 +222,7 @@ def hit_rules_figure(per_frame: pd.DataFrame, per_face: pd.DataFrame, flexion_de
     flex = np.asarray(flexion_deg, dtype=float)
     if flex.shape != (len(per_frame),):
         raise InputError(f"flexion_deg: shape {flex.shape}, expected ({len(per_frame)},)")
-    fig, axes = plt.subplots(1, 4, figsize=(17, 4.2), gridspec_kw={"width_ratios": [1, 1, 1, 0.9]})
+    fig, axes = plt.subplots(1, 4, figsize=(17, 4.2), gridspec_kw={"width_ratios": [1, 1, 1, 0.9]}, layout="constrained")
     for ax, col, title in ((axes[0], "area_mm2", "contact area (mm$^2$)"), (axes[1], "force_n", "contact force (N)")):
         ax.plot(flex, per_frame[f"{col}_first"], "-", color="C1", lw=2.5, label='"first" (JAM)')
         ax.plot(flex, per_frame[f"{col}_facing"], "--", color="C0", lw=1.2, label='"facing" (pfdea default)')
@@ -256,7 +253,6 @@ def hit_rules_figure(per_frame: pd.DataFrame, per_face: pd.DataFrame, flexion_de
     shown = "" if patch_row is None else (f"\ngrey: contact at frame {int(per_frame['frame'].iloc[patch_row])} "
                                           f"({flex[patch_row]:.0f} deg)")
     _frontal_labels(axes[3], "faces whose spring differs (dots)" + shown)
-    fig.tight_layout()
     return fig
 
 
@@ -278,7 +274,7 @@ def walking_figure(run: pd.DataFrame, knee_flexion_deg=None):
     if missing:
         raise InputError(f"walking_figure: run lacks columns {missing} (run ContactModel.run with facets=)")
     t = run["time"].to_numpy()
-    fig, axes = plt.subplots(2, 3, figsize=(16, 7.5), sharex=True)
+    fig, axes = plt.subplots(2, 3, figsize=(16, 7.5), sharex=True, layout="constrained")
     ax = axes[0, 0]
     ax.plot(t, run["area_mm2"], color="C0")
     ax.set_title("contact area (mm$^2$)", fontsize=10)
@@ -302,5 +298,4 @@ def walking_figure(run: pd.DataFrame, knee_flexion_deg=None):
     axes[1, 2].set_title("centre of pressure, superior y (mm, patella frame)", fontsize=10)
     axes[1, 2].set_xlabel("time (s)")
     fig.suptitle("Walking (COMAK-predicted kinematics: model predictions, not measurements)", fontsize=11)
-    fig.tight_layout()
     return fig
