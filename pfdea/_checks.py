@@ -16,6 +16,7 @@ from __future__ import annotations
 import numbers
 
 import numpy as np
+import trimesh
 
 from pfdea.errors import InputError
 
@@ -168,3 +169,15 @@ def finite_number(value, name: str, positive: bool = False, nonnegative: bool = 
         raise InputError(f"{name}: must be >= 0, got {value!r}")
     return v
 
+
+
+# ------------------------------------------------------------------------------------- meshes
+def mesh(mesh, name: str = "mesh") -> trimesh.Trimesh:
+    """``mesh`` if it is a usable Trimesh (faces, finite vertices); else InputError naming ``name``."""
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise InputError(f"{name}: expected a trimesh.Trimesh, got {type(mesh).__name__}")
+    if len(mesh.faces) == 0:
+        raise InputError(f"{name}: mesh has no faces")
+    if not np.isfinite(mesh.vertices).all():
+        raise InputError(f"{name}: mesh has NaN or infinite vertex coordinates")
+    return mesh

@@ -1,4 +1,4 @@
-"""Command line: ``pfdea run``, ``pfdea report``, ``pfdea phantom``, ``pfdea bench``."""
+"""Command line: ``pfdea run``, ``pfdea report``, ``pfdea phantom``, ``pfdea bench``, ``pfdea batch``."""
 from __future__ import annotations
 
 import argparse
@@ -16,8 +16,12 @@ def _cmd_phantom(args) -> int:
             print(f"{target} exists; skipped (delete it to regenerate)")
             return 0
         from pfdea.synth.cohort import write_cohort
-        write_cohort(out, seed=args.seed) if args.seed is not None else write_cohort(out)
+        extra = {"n_subjects": args.n_subjects} if args.n_subjects is not None else {}
+        write_cohort(out, seed=args.seed, **extra) if args.seed is not None else write_cohort(out, **extra)
     else:
+        if args.n_subjects is not None:
+            print("pfdea phantom: --n-subjects needs --cohort", file=sys.stderr)
+            return 2
         target = out / "specimens"
         if args.skip_existing and target.exists() and any(target.glob("*/specimen.json")):
             print(f"{target} exists; skipped (delete it to regenerate)")
@@ -55,6 +59,29 @@ def _cmd_bench(args) -> int:
     return 0
 
 
+def _cmd_batch(args) -> int:
+    from pfdea import batch
+    from pfdea.errors import InputError
+
+    params = {}
+    if args.percents is not None:
+        params["percents"] = [float(p) for p in args.percents.split(",")]
+    if args.method is not None:
+        params["method"] = args.method
+    mc = {"n_draws": args.mc_draws, "chunk": args.mc_chunk} if args.mc_draws else None
+    try:
+        res = batch.run_batch(Path(args.raw), Path(args.out), params, workers=args.workers,
+                              scheduler=args.scheduler, ids=args.ids.split(",") if args.ids else None,
+                              mc=mc, force=args.force, progress=None if args.progress is None else args.progress)
+    except InputError as err:
+        print(f"pfdea batch: {err}", file=sys.stderr)
+        return 2
+    batch.report_failures(res)
+    print(f"pfdea batch: {len(res.computed)} partitions computed, {len(res.skipped)} up to date, "
+          f"{len(res.failed)} failed, {len(res.removed)} removed, in {res.wall_s:.1f} s -> {res.out_dir}")
+    return 0 if res.ok else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pfdea",
@@ -77,7 +104,32 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cohort", action="store_true", help="write the Aim 3 gait cohort instead of specimens")
     p.add_argument("--seed", type=int, default=None, help="random seed (default: the generator's own)")
     p.add_argument("--skip-existing", action="store_true", help="do nothing when the output already exists")
+    p.add_argument("--n-subjects", type=int, default=None,
+                   help="with --cohort: number of subjects (default the 11 of Table D.1; past 11, synthetic "
+                        "subjects p0012, p0013, ... each deterministic per id)")
     p.set_defaults(func=_cmd_phantom)
+
+    p = sub.add_parser("batch", help="Aim 3 DEA of every (subject, trial) of a cohort on Dask into a resumable "
+                                     "Parquet dataset (exit status 1 when a task failed)")
+    p.add_argument("--out", required=True, help="output folder (Parquet partitions + _provenance.json)")
+    p.add_argument("--raw", default=str(RAW), help="folder holding cohort/ (default: data/raw)")
+    where = p.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=int, default=None,
+                       help="worker processes of a local Dask cluster on 127.0.0.1 (default: the number of "
+                            "cores; 0: run in this process without Dask)")
+    where.add_argument("--scheduler", default=None,
+                       help="address of a running Dask scheduler (e.g. tcp://10.0.0.5:8786) instead of a "
+                            "local cluster; workers must see --raw and --out at the same paths")
+    p.add_argument("--ids", default=None, help="comma-separated subject ids (default: all of subjects.csv)")
+    p.add_argument("--percents", default=None, help="loading-response time points, e.g. 0,25,50,75,100")
+    p.add_argument("--method", choices=("ray", "seed"), default=None, help="contact method (default ray)")
+    p.add_argument("--mc-draws", type=int, default=0,
+                   help="also run the Appendix C kinematic Monte Carlo with this many draws (default 0: no)")
+    p.add_argument("--mc-chunk", type=int, default=25, help="Monte Carlo draws per task (default 25)")
+    p.add_argument("--force", action="store_true", help="recompute every partition")
+    p.add_argument("--progress", action=argparse.BooleanOptionalAction, default=None,
+                   help="progress bar (default: only on a terminal)")
+    p.set_defaults(func=_cmd_batch)
 
     p = sub.add_parser("bench", help="print the contact and kinematics benchmarks")
     p.set_defaults(func=_cmd_bench)

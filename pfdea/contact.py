@@ -14,8 +14,9 @@ Springs live on the patellar faces.  Two ways of finding the spring of a patella
     ``-n_patella`` (into the patella: where the bodies overlap, the femoral surface lies on the
     patella's inner side of its articular surface) and intersected exactly with the femoral
     triangles (Möller-Trumbore).  The nearest hit within ``max_depth_mm`` on a femoral face whose
-    normal faces the patellar one (``n_p . n_f < 0``) gives ``d`` and the partner.  It converges
-    with mesh refinement (see the analytic tests).
+    normal faces the patellar one (``n_p . n_f < 0``) gives ``d`` and the partner
+    (``hit_rule="facing"``, the default; JAM's own rule, the first hit whatever its facing, is
+    ``hit_rule="first"``).  It converges with mesh refinement (see the analytic tests).
 ``method="seed"``
     The dissertation's algorithm (App. B.1.5), vectorised.  See :func:`solve` for each step and
     every interpretation made of the seed text.
@@ -25,31 +26,52 @@ into inf or NaN: the linear law is simply evaluated; the log law, singular at ``
 ``-K ln(1 - d/h)`` up to ``d = 0.99 h`` (:data:`LOG_LAW_LIMIT`) and its tangent line beyond, so
 stress stays finite, continuous and increasing.
 
-Computation happens in the *unposed* frame of the femur so that its KD-trees are built once per
-surface, not once per pose; results are reported in the common (posed) frame.
+Exposed bone (lesion-aware contact, :mod:`pfdea.lesions`): a :class:`Cartilage` may carry faces
+flagged ``exposed`` (bone showing through a full-thickness lesion) with thickness 0, so the spring
+of a pair has ``h`` = the opposing thickness alone, and ``h = 0`` where bone meets bone.  With the
+default :class:`Material` (the seed's cartilage-only model) a spring with ``h = 0`` carries no
+stress (and :func:`solve` warns); ``Material(bone=BoneLayer())`` adds the stiff bone layer of
+:func:`stiffened_stress`, which takes over wherever ``d > h``.
+
+The rays are traced by :mod:`pfdea.raycast` (``engine="embree"``: Intel Embree through Open3D,
+distances refined in double precision, the default when it imports; ``engine="exact"``: the float64
+reference marcher).  Computation happens in the *unposed* frame of the femur so that its ray scene
+and KD-trees are built once per surface, not once per pose; results are reported in the common
+(posed) frame.  Springs the search depth cut off are reported, never dropped silently
+(``ContactResult.beyond_search``).  :func:`solve_trajectory` solves a whole motion in one call.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import warnings
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import numpy as np
 import trimesh
 from scipy.spatial import cKDTree
 
-from pfdea.errors import InputError
-from pfdea.raycast import RayIndex, first_hits
+from pfdea import _checks
+from pfdea.errors import InputError, PfdeaWarning
+from pfdea.raycast import EmbreeIndex, RayIndex, check_engine, first_hits
 
 __all__ = [
     "Cartilage",
     "Material",
+    "BoneLayer",
     "ContactResult",
     "solve",
+    "stiffened_stress",
     "LOG_LAW_LIMIT",
     "SEED_SEARCH_RADIUS_MM",
     "SEED_CONE_DOT",
     "SEED_THRESHOLD",
     "SEED_REFINE_PASSES",
+    "HIT_RULES",
+    "BEYOND_SEARCH_FACTOR",
+    "ContactWarning",
+    "Trajectory",
+    "solve_trajectory",
+    "patella_rays",
 ]
 
 #: Log law: above ``d / h = LOG_LAW_LIMIT`` the stress follows the tangent line of the log law.
@@ -64,24 +86,10 @@ SEED_THRESHOLD = -0.7
 SEED_REFINE_PASSES = 3
 _LAWS = ("linear", "log")
 _METHODS = ("ray", "seed")
-
-
-def _check_rigid(T, name):
-    """Rigid-transform check: pfdea.frames.check_rigid when present, else a local equivalent."""
-    try:
-        from pfdea.frames import check_rigid
-    except ImportError:  # pragma: no cover - frames is part of the package
-        check_rigid = None
-    if check_rigid is not None:
-        return check_rigid(T, name=name)
-    arr = np.asarray(T, dtype=float)  # pragma: no cover
-    if arr.shape != (4, 4) or not np.isfinite(arr).all():  # pragma: no cover
-        raise InputError(f"{name}: expected a finite 4x4 array")
-    R = arr[:3, :3]  # pragma: no cover
-    if (np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0
-            or np.abs(arr[3] - [0, 0, 0, 1]).max() > 1e-6):  # pragma: no cover
-        raise InputError(f"{name}: not a rigid transform")
-    return arr  # pragma: no cover
+#: Springs deeper than ``max_depth_mm`` are looked for up to this multiple of it, and reported.
+BEYOND_SEARCH_FACTOR = 2.0
+#: Hit rules of the ray method (see :func:`solve`).
+HIT_RULES = ("facing", "first")
 
 
 class Cartilage:
@@ -93,9 +101,13 @@ class Cartilage:
         Articular surface (mm).  Face normals must point out of the cartilage, toward the
         opposing body.  Faces of zero area are refused (they have no normal).
     thickness : (n_faces,) array_like
-        Cartilage thickness (mm) of each face, aligned with ``surface.faces``; finite and > 0.
+        Cartilage thickness (mm) of each face, aligned with ``surface.faces``; finite and > 0
+        (exactly 0 on ``exposed`` faces).
     name : str
         Used in error messages.
+    exposed : (n_faces,) array_like of bool, optional
+        Faces of bone exposed by a full-thickness lesion (thickness 0); see
+        :func:`pfdea.lesions.contact_surface`.  Default: none.
 
     Attributes
     ----------
@@ -103,6 +115,8 @@ class Cartilage:
         Face centroids (n, 3), unit face normals (n, 3) and face areas (n,) in the posed frame.
     thickness : numpy.ndarray
         Per-face thickness (mm), read-only.
+    exposed : numpy.ndarray of bool
+        Exposed-bone faces (read-only; all False for plain cartilage).
     T_pose : numpy.ndarray
         4x4 transform from the frame the surface was given in to the current (posed) frame.
 
@@ -117,7 +131,7 @@ class Cartilage:
     5.0
     """
 
-    def __init__(self, surface, thickness, name: str = "cartilage"):
+    def __init__(self, surface, thickness, name: str = "cartilage", exposed=None):
         if not isinstance(surface, trimesh.Trimesh):
             raise InputError(f"{name}: surface must be a trimesh.Trimesh, got {type(surface).__name__}")
         vertices = np.asarray(surface.vertices, dtype=np.float64)
@@ -132,8 +146,19 @@ class Cartilage:
                 f"{name}: thickness has shape {thickness.shape}, expected ({len(faces)},) (one value per face)")
         if not np.isfinite(thickness).all():
             raise InputError(f"{name}: thickness has {int((~np.isfinite(thickness)).sum())} NaN/inf values")
-        if (thickness <= 0).any():
-            raise InputError(f"{name}: thickness must be > 0 mm; {int((thickness <= 0).sum())} faces are not")
+        if exposed is None:
+            exposed = np.zeros(len(faces), dtype=bool)
+        else:
+            exposed = np.asarray(exposed)
+            if exposed.shape != (len(faces),) or exposed.dtype != bool:
+                raise InputError(f"{name}: exposed must be a bool array of shape ({len(faces)},), "
+                                 f"got {exposed.dtype} {exposed.shape}")
+            if (thickness[exposed] != 0).any():
+                raise InputError(f"{name}: exposed (bone) faces must have thickness 0; "
+                                 f"{int((thickness[exposed] != 0).sum())} do not")
+        if (thickness[~exposed] <= 0).any():
+            raise InputError(f"{name}: thickness must be > 0 mm; {int((thickness[~exposed] <= 0).sum())} faces are "
+                             f"not (flag exposed bone faces with exposed=)")
         tri = vertices[faces]
         cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
         double_area = np.linalg.norm(cross, axis=1)
@@ -144,8 +169,11 @@ class Cartilage:
                              f"(pfdea.mesh.load removes them)")
         thickness = thickness.copy()
         thickness.setflags(write=False)
+        exposed = exposed.copy()
+        exposed.setflags(write=False)
         self.name = name
         self.thickness = thickness
+        self.exposed = exposed
         self._root = self
         self._surface = surface
         self.T_pose = np.eye(4)
@@ -187,16 +215,20 @@ class Cartilage:
         >>> bool(np.allclose(c.transformed(R).normals, -c.normals * [1, 1, -1]))
         True
         """
-        T = _check_rigid(T, f"{self.name}: T")
+        T = _checks.rigid(T, f"{self.name}: T")
+        return self._with_pose(T @ self.T_pose)
+
+    def _with_pose(self, T_pose) -> "Cartilage":
+        """A copy of the root surface posed by ``T_pose`` (from the root frame; not checked)."""
         posed = object.__new__(Cartilage)
         root = self._root
         posed.__dict__.update({k: root.__dict__[k] for k in (
-            "name", "thickness", "_root_vertices", "_faces", "_root_triangles", "_root_normals",
+            "name", "thickness", "exposed", "_root_vertices", "_faces", "_root_triangles", "_root_normals",
             "_root_centers", "areas")})
         posed._root = root
         posed._surface = None
-        posed.T_pose = T @ self.T_pose
-        R, t = posed.T_pose[:3, :3], posed.T_pose[:3, 3]
+        posed.T_pose = T_pose
+        R, t = T_pose[:3, :3], T_pose[:3, 3]
         posed.centers = root._root_centers @ R.T + t
         posed.normals = root._root_normals @ R.T
         return posed
@@ -226,15 +258,54 @@ class Cartilage:
         return np.einsum("ij,ijk->ik", w, tri) / w.sum(axis=1, keepdims=True)
 
     def _root_cache(self, key, build):
+        """Geometry of the root (unposed) surface, built once and shared by every posed copy.
+
+        Held in the root's own ``_geometry`` dict (the surface is immutable once wrapped: the
+        Cartilage keeps its own copies of vertices and faces).
+        """
         root = self._root
-        cache = root.__dict__.setdefault("_cache", {})
+        cache = root.__dict__.setdefault("_geometry", {})
         if key not in cache:
             cache[key] = build(root)
         return cache[key]
 
-    def _ray_index(self):
-        """:class:`pfdea.raycast.RayIndex` of the root surface (built once, shared by every pose)."""
-        return self._root_cache("ray_index", lambda root: RayIndex.build(root._root_triangles))
+    def ray_index(self, engine: str | None = None):
+        """The ray engine's search structure of this surface (built once, in the unposed frame).
+
+        Shared by every posed copy; :func:`solve` uses it.  ``engine``: ``"embree"``
+        (:class:`pfdea.raycast.EmbreeIndex`), ``"exact"`` (:class:`pfdea.raycast.RayIndex`), or
+        ``None`` for the default.
+
+        Examples
+        --------
+        >>> import numpy as np, trimesh
+        >>> from pfdea.contact import Cartilage
+        >>> c = Cartilage(trimesh.creation.box(), np.ones(12))
+        >>> c.ray_index("exact") is c.transformed(np.eye(4)).ray_index("exact")
+        True
+        """
+        return self._ray_index(check_engine(engine))
+
+    def _ray_index(self, engine: str = "exact"):
+        """Ray index of the root surface for ``engine`` (built once, shared by every pose).
+
+        ``"exact"``: :class:`pfdea.raycast.RayIndex`; ``"embree"``: :class:`pfdea.raycast.EmbreeIndex`.
+        """
+        if engine == "exact":
+            return self._root_cache("ray_index:exact", lambda root: RayIndex.build(root._root_triangles))
+        return self._root_cache("ray_index:embree",
+                                lambda root: EmbreeIndex(root._root_vertices, root._faces))
+
+    def _ray_rows(self) -> np.ndarray:
+        """(n, 7) rows ``[c, 1, n]`` of the root face centres and normals.
+
+        ``rows @ B`` with a (7, 6) block matrix gives the rays ``[R c + t, -R n]`` of a pose in one
+        product (see :func:`_pose_block`).
+        """
+        def build(root):
+            return np.ascontiguousarray(np.hstack([root._root_centers, np.ones((root.n_faces, 1)),
+                                                   root._root_normals]))
+        return self._root_cache("ray_rows", build)
 
     def _incenter_tree(self):
         return self._root_cache("incenter_tree", lambda root: cKDTree(root._incenters))
@@ -278,6 +349,65 @@ class Cartilage:
         return self._root_cache("edge_topology", build)
 
 
+def _check_number(owner, name, value):
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise InputError(f"{owner}: {name}={value!r} must be a number")
+    if not np.isfinite(value):
+        raise InputError(f"{owner}: {name}={value!r} must be finite")
+
+
+@dataclass(frozen=True)
+class BoneLayer:
+    """Stiff subchondral bone layer under each articular surface (lesion-aware contact).
+
+    Each body is given a bone layer of thickness ``thickness_mm`` and aggregate modulus
+    ``K = (1 - nu) E / ((1 + nu)(1 - 2 nu))``; the two layers act in series, so beyond full
+    cartilage compression a spring stiffens by ``K / (2 thickness_mm)`` MPa per mm of further
+    depth (:func:`stiffened_stress`).  Bone is rigid while cartilage remains (the seed's model).
+
+    The defaults are stated modelling choices, not measurements of a knee: ``E`` is of the order
+    of the subchondral bone tissue modulus (about 1.15 GPa, Choi et al. 1990, J Biomech 23:1103),
+    ``nu`` is a typical value for bone, ``thickness_mm`` an assumed subchondral plate thickness.
+    Cohen and co-workers (the seed's ref. [253], tuberosity-transfer models) stiffened the contact
+    for "excessive" (bone-to-bone) penetration; this layer is the stiff-layer form of that idea,
+    not their exact law.
+
+    Parameters
+    ----------
+    E : float
+        Modulus of the bone layer (MPa), > 0.
+    nu : float
+        Poisson's ratio of the layer, 0 < nu < 0.5.
+    thickness_mm : float
+        Thickness of the layer of each body (mm), > 0.
+
+    Examples
+    --------
+    >>> from pfdea.contact import BoneLayer
+    >>> round(BoneLayer().K, 1), BoneLayer().thickness_mm
+    (1548.1, 1.0)
+    """
+
+    E: float = 1150.0
+    nu: float = 0.3
+    thickness_mm: float = 1.0
+
+    def __post_init__(self):
+        for name in ("E", "nu", "thickness_mm"):
+            _check_number("BoneLayer", name, getattr(self, name))
+        if not self.E > 0:
+            raise InputError(f"BoneLayer: E={self.E!r} MPa must be > 0")
+        if not 0 < self.nu < 0.5:
+            raise InputError(f"BoneLayer: nu={self.nu!r} must satisfy 0 < nu < 0.5")
+        if not self.thickness_mm > 0:
+            raise InputError(f"BoneLayer: thickness_mm={self.thickness_mm!r} must be > 0")
+
+    @property
+    def K(self) -> float:
+        """Aggregate modulus of the layer (MPa)."""
+        return (1.0 - self.nu) * self.E / ((1.0 + self.nu) * (1.0 - 2.0 * self.nu))
+
+
 @dataclass(frozen=True)
 class Material:
     """Spring material of the elastic foundation (seed Eq. 4.10, App. B.1.6).
@@ -290,6 +420,9 @@ class Material:
         Poisson's ratio, 0 < nu < 0.5.  Seed: 0.42.
     law : {"linear", "log"}
         ``p = K d / h`` or ``p = -K ln(1 - d / h)``.
+    bone : BoneLayer, optional
+        Stiff bone layer taking over beyond full cartilage compression (``d > h``, and bone on
+        bone, ``h = 0``): :func:`stiffened_stress`.  Default None: the seed's cartilage-only model.
 
     Examples
     --------
@@ -303,6 +436,7 @@ class Material:
     E: float = 1.0
     nu: float = 0.42
     law: str = "linear"
+    bone: BoneLayer | None = None
 
     def __post_init__(self):
         for name in ("E", "nu"):
@@ -317,6 +451,8 @@ class Material:
             raise InputError(f"Material: nu={self.nu!r} must satisfy 0 < nu < 0.5")
         if self.law not in _LAWS:
             raise InputError(f"Material: law={self.law!r}; use one of {_LAWS}")
+        if self.bone is not None and not isinstance(self.bone, BoneLayer):
+            raise InputError(f"Material: bone must be a pfdea.contact.BoneLayer or None, got {type(self.bone).__name__}")
 
     @property
     def K(self) -> float:
@@ -328,7 +464,8 @@ class Material:
 
         ``depth <= 0`` gives 0.  With the log law, ``d / h`` above :data:`LOG_LAW_LIMIT` follows the
         tangent line at that point (finite, continuous, increasing; such springs are over-compressed
-        and :func:`solve` flags those with ``d >= h``).
+        and :func:`solve` flags those with ``d >= h``).  ``h = 0`` (bone on bone) gives 0, unless
+        ``bone`` is set: then the law is :func:`stiffened_stress`.
 
         Examples
         --------
@@ -337,6 +474,8 @@ class Material:
         >>> m.stress([1.0, 0.0], [4.0, 4.0]).round(4).tolist()
         [0.6382, 0.0]
         """
+        if self.bone is not None:
+            return stiffened_stress(depth, h, self)
         d = np.clip(np.asarray(depth, dtype=np.float64), 0.0, None)
         h = np.asarray(h, dtype=np.float64)
         safe_h = np.where(h > 0, h, 1.0)
@@ -347,6 +486,64 @@ class Material:
         below = -self.K * np.log1p(-np.minimum(ratio, lim))
         slope = self.K / (1.0 - lim)  # d p / d (d/h) at the limit
         return np.where(ratio <= lim, below, -self.K * np.log1p(-lim) + slope * (ratio - lim))
+
+
+class ContactWarning(PfdeaWarning):
+    """A contact result that may be wrong (for example springs beyond the search depth)."""
+
+
+def stiffened_stress(depth, h, material: Material, bone: BoneLayer | None = None) -> np.ndarray:
+    """Cartilage law up to full compression, then a stiff bone layer (lesion-aware contact).
+
+    ::
+
+        p = p_c(d, h)                                      d <= h
+        p = p_c(h, h) + K_b (d - h) / (2 t_b)              d >  h
+        p = K_b d / (2 t_b)                                h = 0 (bone on bone)
+
+    ``p_c`` is the cartilage law of ``material`` (linear or log, :meth:`Material.stress` without a
+    bone layer), ``K_b`` and ``t_b`` the aggregate modulus and thickness of the bone layer of each
+    body (two layers in series).  ``p`` is continuous in ``d`` at ``d = h`` for every ``h``,
+    increasing, finite for any finite depth, and 0 for ``d <= 0``.  At ``h = 0`` only the bone
+    layers act (the cartilage term ``p_c(h, h)``, ``K`` for the linear law, is absent there).
+
+    Parameters
+    ----------
+    depth, h : array_like
+        Spring deformation and total cartilage thickness at the pair (mm), broadcast together.
+    material : Material
+        Cartilage constants and law.
+    bone : BoneLayer, optional
+        Default ``material.bone``.
+
+    Returns
+    -------
+    numpy.ndarray
+        Stress (MPa).
+
+    Raises
+    ------
+    InputError
+        No bone layer given (neither ``bone`` nor ``material.bone``), or ``h < 0``.
+
+    Examples
+    --------
+    >>> from pfdea.contact import BoneLayer, Material, stiffened_stress
+    >>> m = Material(bone=BoneLayer(E=1000.0, nu=0.3, thickness_mm=1.0))
+    >>> stiffened_stress([1.0, 2.0, 2.1, 0.1], [2.0, 2.0, 2.0, 0.0], m).round(3).tolist()
+    [1.276, 2.553, 69.861, 67.308]
+    """
+    if not isinstance(material, Material):
+        raise InputError(f"material: expected a pfdea.contact.Material, got {type(material).__name__}")
+    bone = material.bone if bone is None else bone
+    if not isinstance(bone, BoneLayer):
+        raise InputError("stiffened_stress: no bone layer (pass bone=BoneLayer() or Material(bone=BoneLayer()))")
+    d = np.clip(np.asarray(depth, dtype=np.float64), 0.0, None)
+    h = np.asarray(h, dtype=np.float64)
+    if (h < 0).any():
+        raise InputError(f"stiffened_stress: h must be >= 0 mm; {int((h < 0).sum())} values are not")
+    cartilage = replace(material, bone=None).stress(np.minimum(d, h), h)
+    return cartilage + bone.K * np.clip(d - h, 0.0, None) / (2.0 * bone.thickness_mm)
 
 
 @dataclass
@@ -375,6 +572,19 @@ class ContactResult:
         Force on the patella from the femur (N, common frame): ``-sum(p A n_patella)``.
     method, law : str
         How it was computed.
+    hit_rule : str
+        The ray method's hit rule (``"facing"`` or ``"first"``, see :func:`solve`).
+    engine : str
+        Ray engine (``"embree"`` or ``"exact"``); ``""`` for the seed method.
+    max_depth_mm : float
+        The spring search depth the result was computed with.
+    beyond_search : (n,) bool ndarray
+        Faces with no spring because their partner lies deeper than ``max_depth_mm`` (found by
+        searching on to ``BEYOND_SEARCH_FACTOR * max_depth_mm``): these springs are *missing* from
+        the totals, which then fall as the overlap grows.  ``n_beyond_search`` is their count; a
+        :class:`ContactWarning` is issued and its text kept in ``warnings``.
+    warnings : tuple of str
+        Warnings issued for this result.
     """
 
     depth: np.ndarray
@@ -388,22 +598,39 @@ class ContactResult:
     normals: np.ndarray
     method: str
     law: str
+    hit_rule: str = "facing"
+    engine: str = ""
+    max_depth_mm: float = float("nan")
+    beyond_search: np.ndarray | None = None
+    warnings: tuple = ()
     area_mm2: float = field(init=False)
     force_n: float = field(init=False)
     force_vector: np.ndarray = field(init=False)
     n_over_thickness: int = field(init=False)
+    n_beyond_search: int = field(init=False)
 
     def __post_init__(self):
-        self.area_mm2 = float(self.areas[self.in_contact].sum())
-        pa = self.stress * self.areas
+        if self.beyond_search is None:
+            self.beyond_search = np.zeros(len(self.depth), dtype=bool)
+        rows = np.flatnonzero(self.in_contact)
+        a = self.areas[rows]
+        pa = self.stress[rows] * a
+        self.area_mm2 = float(a.sum())
         self.force_n = float(pa.sum())
-        self.force_vector = -(pa[:, None] * self.normals).sum(axis=0)
-        self.n_over_thickness = int(self.over_thickness.sum())
+        # (not pa @ normals: a BLAS product that OpenBLAS may thread, and stall on a busy machine)
+        self.force_vector = -np.einsum("i,ij->j", pa, self.normals[rows])
+        self.n_over_thickness = int(np.count_nonzero(self.over_thickness))
+        self.n_beyond_search = int(np.count_nonzero(self.beyond_search))
 
     @property
     def faces_over_thickness(self) -> np.ndarray:
         """Indices of the patellar faces with ``depth >= h``."""
         return np.flatnonzero(self.over_thickness)
+
+    @property
+    def faces_beyond_search(self) -> np.ndarray:
+        """Indices of the patellar faces whose spring lies beyond ``max_depth_mm``."""
+        return np.flatnonzero(self.beyond_search)
 
     @property
     def peak_mpa(self) -> float:
@@ -443,16 +670,99 @@ def _in_root_frame(points, vectors, body: Cartilage):
     return (points - t) @ R, vectors @ R
 
 
-def _ray_springs(patella: Cartilage, femur: Cartilage, max_depth: float, max_normal_dot: float):
-    origins, dirs = _in_root_frame(patella.centers, -patella.normals, femur)
-    t, partner = first_hits(femur._ray_index(), origins, dirs, max_depth, facing_normals=-dirs)
-    in_contact = np.isfinite(t) & (t > 0.0)
-    # n_p . n_f at the hit (n_p = -dirs in the femur's root frame): grazing hits are no springs.
-    normal_dot = -np.einsum("ij,ij->i", dirs, femur._root_normals[np.maximum(partner, 0)])
-    in_contact &= normal_dot < max_normal_dot
-    depth = np.where(in_contact, t, 0.0)
-    partner = np.where(in_contact, partner, -1)
-    return depth, in_contact, partner
+def _relative_pose(patella: Cartilage, femur: Cartilage) -> np.ndarray:
+    """``T_femurroot_patellaroot``: the patella's root frame in the femur's root frame."""
+    Rf, tf = femur.T_pose[:3, :3], femur.T_pose[:3, 3]
+    M = np.eye(4)
+    M[:3, :3] = Rf.T @ patella.T_pose[:3, :3]
+    M[:3, 3] = Rf.T @ (patella.T_pose[:3, 3] - tf)
+    return M
+
+
+def _pose_block(M, backoff: float = 0.0) -> np.ndarray:
+    """(7, 6) ``B`` with ``[c, 1, n] @ B = [R c + t + backoff R n, -R n]``.
+
+    The rays of pose ``M`` from the face centres along ``-n``, started ``backoff`` behind them.
+    """
+    B = np.zeros((7, 6))
+    B[:3, :3] = M[:3, :3].T
+    B[3, :3] = M[:3, 3]
+    B[4:, :3] = backoff * M[:3, :3].T
+    B[4:, 3:] = -M[:3, :3].T
+    return B
+
+
+#: Rows per matrix product when rays are built (OpenBLAS threads larger products, which stalls
+#: badly on a busy machine: 50k rays took 47 ms instead of 0.14 ms on two shared cores).
+_ROWS_PER_PRODUCT = 8192
+
+
+def _pose_rays(X, B, out=None):
+    """``X @ B`` of the (n, 7) ray rows and a (7, 6) pose block, in blocks of rows.
+
+    Computed in double precision and rounded once to the float32 rays Embree takes.
+    """
+    n = len(X)
+    out = np.empty((n, 6), dtype=np.float32) if out is None else out
+    for a in range(0, n, _ROWS_PER_PRODUCT):
+        out[a:a + _ROWS_PER_PRODUCT] = X[a:a + _ROWS_PER_PRODUCT] @ B
+    return out
+
+
+def patella_rays(patella: Cartilage, femur: Cartilage) -> np.ndarray:
+    """The float32 rays ``[ox, oy, oz, dx, dy, dz]`` the Embree engine casts for this pose.
+
+    From each patellar face centre along ``-n_patella``, in the femur's unposed frame, started
+    :attr:`pfdea.raycast.EmbreeIndex.backoff` behind the centre: ``femur.ray_index("embree").cast``
+    of them is the bare cast under :func:`solve` (the benchmark's floor).
+
+    Examples
+    --------
+    >>> from pfdea.testing import flat_on_flat
+    >>> p, f = flat_on_flat(2.0)
+    >>> patella_rays(p, f).shape == (p.n_faces, 6)
+    True
+    """
+    _check_bodies(patella, femur, Material())
+    index = femur.ray_index("embree")
+    return _pose_rays(patella._ray_rows(), _pose_block(_relative_pose(patella, femur), index.backoff))
+
+
+def _ray_hits(patella: Cartilage, femur: Cartilage, M, search: float, hit_rule: str, engine: str):
+    """Sparse nearest hits of the patellar rays (root frames, pose ``M``) within ``search``.
+
+    Returns ``rows, t, face, n_dot`` (``n_dot = n_p . n_f`` at the hit) for the rays that hit.
+    """
+    index = femur._ray_index(engine)
+    R, tt = M[:3, :3], M[:3, 3]
+    c_root, n_root = patella._root._root_centers, patella._root._root_normals
+    if engine == "embree":
+        def exact_rays(rows):
+            return c_root[rows] @ R.T + tt, n_root[rows] @ -R.T
+
+        rays = _pose_rays(patella._ray_rows(), _pose_block(M, index.backoff))
+        rows, t, face, _, nd = index.hits(rays, search, exact_rays, "against_ray" if hit_rule == "facing" else None)
+        return rows, t, face, -nd
+    origins, dirs = c_root @ R.T + tt, n_root @ -R.T
+    t, face = first_hits(index, origins, dirs, search, facing_normals=-dirs if hit_rule == "facing" else None)
+    rows = np.flatnonzero(np.isfinite(t))
+    t, face, d = t[rows], face[rows], dirs[rows]
+    return rows, t, face, -np.einsum("ij,ij->i", d, femur._root_normals[face])
+
+
+def _ray_springs(patella: Cartilage, femur: Cartilage, M, max_depth: float, max_normal_dot: float,
+                 hit_rule: str, engine: str):
+    """Sparse springs ``(rows, depth, partner)`` and the rows beyond the search depth."""
+    rows, t, face, n_dot = _ray_hits(patella, femur, M, BEYOND_SEARCH_FACTOR * max_depth, hit_rule, engine)
+    if hit_rule == "facing":
+        # only facing triangles are hits; grazing ones (n_p . n_f >= max_normal_dot) are no springs
+        ok = n_dot < max_normal_dot
+    else:
+        # JAM: every hit is a spring; a hit beyond the search counts as a missed spring when it faces
+        ok = np.ones(len(t), dtype=bool)
+    spring = ok & (t > 0.0) & (t <= max_depth)
+    beyond = (t > max_depth) & ok & (n_dot < 0.0)
+    return rows[spring], t[spring], face[spring], rows[beyond]
 
 
 def _nearest_vertex_fallback(points, femur: Cartilage, max_depth: float):
@@ -517,7 +827,19 @@ def _seed_springs(patella: Cartilage, femur: Cartilage, max_depth: float, max_no
     length = np.linalg.norm(spring, axis=1)
     unit_dot = np.einsum("ij,ij->i", n_p, spring) / np.where(length > 0, length, 1.0)
     normal_dot = np.einsum("ij,ij->i", n_p, n_f[np.maximum(partner, 0)])
-    overlap = paired & (unit_dot < SEED_THRESHOLD) & (normal_dot < max_normal_dot) & (length < max_depth)
+    facing = paired & (unit_dot < SEED_THRESHOLD) & (normal_dot < max_normal_dot)
+    overlap = facing & (length < max_depth)
+    beyond = facing & (length >= max_depth) & (length < BEYOND_SEARCH_FACTOR * max_depth)
+    lone = np.flatnonzero(~paired)
+    if len(lone):
+        # faces with no partner within the search: would one deeper than max_depth pass the tests?
+        far = _nearest_vertex_fallback(ic_p[lone], femur, BEYOND_SEARCH_FACTOR * max_depth)
+        lone, far = lone[far >= 0], far[far >= 0]
+        s_far = ic_f[far] - ic_p[lone]
+        l_far = np.linalg.norm(s_far, axis=1)
+        beyond[lone] = ((np.einsum("ij,ij->i", n_p[lone], s_far) / np.where(l_far > 0, l_far, 1.0) < SEED_THRESHOLD)
+                        & (np.einsum("ij,ij->i", n_p[lone], n_f[far]) < max_normal_dot)
+                        & (l_far >= max_depth) & (l_far < BEYOND_SEARCH_FACTOR * max_depth))
 
     # 4) refineOverlap: fill holes / notches of the patch (faces with >= 2 of 3 edge neighbours in it).
     pairs, _ = patella._edge_topology()
@@ -532,11 +854,12 @@ def _seed_springs(patella: Cartilage, femur: Cartilage, max_depth: float, max_no
     # 5) Eq. 4.9: springs projected on the patellar normal, d = -S . n_p (>= 0).
     overlap &= paired  # a filled face needs a partner
     depth = np.where(overlap, np.clip(-np.einsum("ij,ij->i", spring, n_p), 0.0, None), 0.0)
-    return depth, overlap, np.where(overlap, partner, -1)
+    return depth, overlap, np.where(overlap, partner, -1), beyond & ~overlap
 
 
 def solve(patella: Cartilage, femur: Cartilage, material: Material, method: str = "ray",
-          max_depth_mm: float = 10.0, max_normal_dot: float = SEED_THRESHOLD) -> ContactResult:
+          max_depth_mm: float = 10.0, max_normal_dot: float = SEED_THRESHOLD,
+          hit_rule: str = "facing", engine: str | None = None) -> ContactResult:
     """Contact springs, stress and totals of one pose (seed 4.1.1.3, App. B.1.5-B.1.6).
 
     Parameters
@@ -574,17 +897,38 @@ def solve(patella: Cartilage, femur: Cartilage, material: Material, method: str 
         (default the seed's -0.7, B.1.5, about 46 degrees from anti-parallel), for both methods.
         It keeps a ray that grazes a steep femoral wall or exits through the far side of the
         femoral cartilage (rim faces of a split cartilage solid) from becoming a deep false
-        spring. Pass ``0.0`` to keep every facing hit.
+        spring. Pass ``0.0`` to keep every facing hit.  Not used by ``hit_rule="first"``.
+    hit_rule : {"facing", "first"}
+        Which hit of the ray makes the spring (``method="ray"`` only):
+
+        ``"facing"`` (default, pfdea's rule): the nearest femoral triangle that faces the patellar
+        face (``n_p . n_f < 0``; back-facing triangles are passed through), and only when the two
+        face each other within ``max_normal_dot``.
+        ``"first"`` (OpenSim JAM's rule, Smith et al. 2018): the first femoral triangle the ray
+        meets within ``(0, max_depth_mm]``, whatever its facing; no normal test.  JAM's
+        proximity range (the model's ``min_proximity`` 0 and ``max_proximity``, 20 mm in the
+        Lenhart 2015 model) is ``max_depth_mm``.
+    engine : {"embree", "exact"}, optional
+        Ray engine of ``method="ray"`` (:mod:`pfdea.raycast`): Intel Embree through Open3D (the
+        default when it imports; depths refined in double precision) or the exact float64
+        marcher (the reference, and the fallback).  Each femoral surface builds its search
+        structure once, in its unposed frame, and reuses it for every pose.  Not used by
+        ``method="seed"``.
 
     Returns
     -------
     ContactResult
-        No overlap gives a valid result with zero contact.
+        No overlap gives a valid result with zero contact.  Faces whose spring lies deeper than
+        ``max_depth_mm`` (up to ``BEYOND_SEARCH_FACTOR`` times it) are reported in
+        ``beyond_search`` with a :class:`ContactWarning`.
+        Exposed bone faces (:func:`pfdea.lesions.contact_surface`) have thickness 0, so ``h`` is
+        the opposing thickness alone; bone on bone (``h = 0``) carries stress only with
+        ``Material(bone=BoneLayer())`` (else a :class:`ContactWarning`, kept in ``warnings``).
 
     Raises
     ------
     InputError
-        Wrong types, unknown ``method``, non-positive or non-finite ``max_depth_mm``.
+        Wrong types, unknown ``method`` or ``hit_rule``, non-positive or non-finite ``max_depth_mm``.
 
     Examples
     --------
@@ -597,12 +941,22 @@ def solve(patella: Cartilage, femur: Cartilage, material: Material, method: str 
     >>> res.depth.tolist(), res.stress.round(4).tolist(), res.area_mm2, round(res.force_n, 3)
     ([0.5, 0.5], [0.3191, 0.3191], 100.0, 31.91)
     """
+    _check_bodies(patella, femur, material)
+    settings = _solve_settings(method, max_depth_mm, max_normal_dot, hit_rule, engine)
+    return _assemble(patella, femur, material, *_springs(patella, femur, settings), settings)
+
+
+def _check_bodies(patella, femur, material):
     if not isinstance(patella, Cartilage):
         raise InputError(f"patella: expected a pfdea.contact.Cartilage, got {type(patella).__name__}")
     if not isinstance(femur, Cartilage):
         raise InputError(f"femur: expected a pfdea.contact.Cartilage, got {type(femur).__name__}")
     if not isinstance(material, Material):
         raise InputError(f"material: expected a pfdea.contact.Material, got {type(material).__name__}")
+
+
+def _solve_settings(method, max_depth_mm, max_normal_dot, hit_rule, engine) -> dict:
+    """The checked settings of :func:`solve` (engine resolved)."""
     if method not in _METHODS:
         raise InputError(f"method={method!r}: use one of {_METHODS}")
     if isinstance(max_depth_mm, bool) or not isinstance(max_depth_mm, (int, float, np.floating, np.integer)) \
@@ -611,11 +965,373 @@ def solve(patella: Cartilage, femur: Cartilage, material: Material, method: str 
     if isinstance(max_normal_dot, bool) or not isinstance(max_normal_dot, (int, float, np.floating, np.integer)) \
             or not -1.0 <= max_normal_dot <= 0.0:
         raise InputError(f"max_normal_dot={max_normal_dot!r}: must be a number in [-1, 0]")
-    springs = _ray_springs if method == "ray" else _seed_springs
-    depth, in_contact, partner = springs(patella, femur, float(max_depth_mm), float(max_normal_dot))
-    h = np.where(partner >= 0, patella.thickness + femur.thickness[np.maximum(partner, 0)], 0.0)
-    stress = np.where(in_contact, material.stress(depth, h), 0.0)
-    over = in_contact & (depth >= h)
+    if hit_rule not in HIT_RULES:
+        raise InputError(f"hit_rule={hit_rule!r}: use one of {HIT_RULES}")
+    if method == "seed" and hit_rule != "facing":
+        raise InputError(f"hit_rule={hit_rule!r} applies to method='ray' only (the seed method has its own "
+                         f"pairing rules)")
+    return {"method": method, "max_depth": float(max_depth_mm), "max_normal_dot": float(max_normal_dot),
+            "hit_rule": hit_rule, "engine": check_engine(engine) if method == "ray" else ""}
+
+
+def _springs(patella, femur, settings):
+    """Sparse springs ``(rows, depth, partner)`` and the rows beyond the search, of one pose."""
+    if settings["method"] == "ray":
+        return _ray_springs(patella, femur, _relative_pose(patella, femur), settings["max_depth"],
+                            settings["max_normal_dot"], settings["hit_rule"], settings["engine"])
+    depth, in_contact, partner, beyond = _seed_springs(patella, femur, settings["max_depth"],
+                                                       settings["max_normal_dot"])
+    rows = np.flatnonzero(in_contact)
+    return rows, depth[rows], partner[rows], np.flatnonzero(beyond)
+
+
+def _beyond_message(n_faces: int, max_depth: float, where: str = "") -> str:
+    return (f"{where}{n_faces} patellar faces have their spring deeper than max_depth_mm={max_depth:g} mm "
+            f"(found by searching to {BEYOND_SEARCH_FACTOR * max_depth:g} mm): they carry no load, so area "
+            f"and force are too low and fall as the overlap grows; raise max_depth_mm or check the pose "
+            f"(ContactResult.beyond_search)")
+
+
+def _bone_on_bone_message(n_springs: int, where: str = "") -> str:
+    return (f"{where}{n_springs} springs are bone on bone (h = 0: exposed faces on both sides); the cartilage-only "
+            f"law gives them no stress (they are in over_thickness); pass Material(bone=BoneLayer()) to load them")
+
+
+def _assemble(patella, femur, material, rows, depth_s, partner_s, beyond_rows, settings, warn=True) -> ContactResult:
+    """Dense per-face arrays and totals from the sparse springs."""
+    n = patella.n_faces
+    h_s = patella.thickness[rows] + femur.thickness[partner_s]
+    stress_s = material.stress(depth_s, h_s)
+    depth = np.zeros(n)
+    depth[rows] = depth_s
+    stress = np.zeros(n)
+    stress[rows] = stress_s
+    h = np.zeros(n)
+    h[rows] = h_s
+    in_contact = np.zeros(n, dtype=bool)
+    in_contact[rows] = True
+    partner = np.full(n, -1, dtype=np.int64)
+    partner[rows] = partner_s
+    over = np.zeros(n, dtype=bool)
+    over[rows[depth_s >= h_s]] = True
+    beyond = np.zeros(n, dtype=bool)
+    beyond[beyond_rows] = True
+    notes = ()
+    if len(beyond_rows):
+        notes = (_beyond_message(len(beyond_rows), settings["max_depth"]),)
+    n_bone = int(np.count_nonzero(h_s == 0)) if material.bone is None else 0
+    if n_bone:
+        notes += (_bone_on_bone_message(n_bone),)
+    if warn:
+        for note in notes:
+            warnings.warn(note, ContactWarning, stacklevel=3)
     return ContactResult(depth=depth, stress=stress, in_contact=in_contact, partner=partner, h=h,
                          over_thickness=over, areas=patella.areas, centers=patella.centers,
-                         normals=patella.normals, method=method, law=material.law)
+                         normals=patella.normals, method=settings["method"], law=material.law,
+                         hit_rule=settings["hit_rule"], engine=settings["engine"],
+                         max_depth_mm=settings["max_depth"], beyond_search=beyond, warnings=notes)
+
+
+# ------------------------------------------------------------------------------------------------
+# whole trajectories
+#: Columns of :attr:`Trajectory.frames` (one row per frame).
+TRAJECTORY_COLUMNS = ("frame", "area_mm2", "force_n", "mean_mpa", "peak_mpa", "cop_x", "cop_y", "cop_z",
+                      "force_x_n", "force_y_n", "force_z_n", "n_faces", "n_over_thickness", "n_beyond_search")
+_FACET_COLUMNS = ("frame", "facet", "area_mm2", "mean_mpa", "peak_mpa", "force_n", "cop_x", "cop_y", "cop_z",
+                  "n_faces", "n_over_thickness", "n_beyond_search")
+_SOLVE_KWARGS = ("method", "max_depth_mm", "max_normal_dot", "hit_rule", "engine")
+#: Rays per Embree call when a trajectory is cast in batches of frames.
+_RAYS_PER_BATCH = 250_000
+
+
+@dataclass
+class Trajectory:
+    """Contact over a sequence of poses, from :func:`solve_trajectory`.
+
+    Attributes
+    ----------
+    frames : pandas.DataFrame
+        One row per frame: ``frame`` (0 ... N-1), ``area_mm2``, ``force_n`` (sum of stress x area),
+        ``mean_mpa`` (plain mean stress over the contacting faces, as the seed and
+        :func:`pfdea.facets.summarize`), ``peak_mpa``, the centre of pressure ``cop_x, cop_y, cop_z``
+        and the force on the patella ``force_x_n, force_y_n, force_z_n``, both in the femur's frame
+        (the frame ``femur`` was given in), ``n_faces`` (contacting faces), ``n_over_thickness`` and
+        ``n_beyond_search`` (see :class:`ContactResult`).  Frames without contact have zeros.
+    facets : pandas.DataFrame or None
+        With ``labels``: long form, one row per frame and facet (``lateral``, ``medial``, ``total``),
+        columns ``frame`` then exactly those of :func:`pfdea.facets.summarize` (centre of pressure in
+        the femur's frame).  ``None`` without labels.
+    depth, stress : (N, n_faces) float arrays or None
+        Per-frame, per-patellar-face spring depth (mm) and stress (MPa), with ``per_face=True``.
+    in_contact : (N, n_faces) bool array or None
+        The same for the contact mask.
+    method, law, hit_rule, engine : str
+        How it was computed (``engine`` is ``""`` for the seed method).
+    max_depth_mm : float
+    seconds : float
+        Wall time of the whole call.
+    warnings : tuple of str
+        One summary line per kind of problem (for example frames with springs beyond the search).
+    """
+
+    frames: "object"
+    facets: "object"
+    depth: np.ndarray | None
+    stress: np.ndarray | None
+    in_contact: np.ndarray | None
+    method: str
+    law: str
+    hit_rule: str
+    engine: str
+    max_depth_mm: float
+    seconds: float
+    warnings: tuple = ()
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames."""
+        return len(self.frames)
+
+    @property
+    def frames_per_second(self) -> float:
+        """Frames solved per second of wall time (all summaries included)."""
+        return self.n_frames / self.seconds if self.seconds > 0 else float("inf")
+
+
+def _trajectory_poses(T, patella: Cartilage, femur: Cartilage):
+    """Per-frame ``M_i = T_femurroot_patellaroot`` and ``T_world_femurgiven`` (None if relative)."""
+    from pfdea import _checks
+
+    arr = T
+    if isinstance(T, (tuple, list)) and len(T) == 2 and all(np.ndim(x) == 3 for x in T):
+        arr = np.stack([np.asarray(T[0], dtype=float), np.asarray(T[1], dtype=float)]) \
+            if np.shape(T[0]) == np.shape(T[1]) else None
+        if arr is None:
+            raise InputError(f"T_femur_patella: the pair of pose arrays differ in shape "
+                             f"({np.shape(T[0])} vs {np.shape(T[1])})")
+    try:
+        arr = np.asarray(arr, dtype=float)
+    except (TypeError, ValueError) as err:
+        raise InputError(f"T_femur_patella: cannot be read as numeric 4x4 transforms ({err})") from None
+    if arr.size == 0:
+        raise InputError(f"T_femur_patella: no frames (shape {arr.shape})")
+    if arr.ndim == 3 and arr.shape[1:] == (4, 4):
+        rel = _checks.rigid_stack(arr, "T_femur_patella")
+        world_femur = None
+        P = rel @ patella.T_pose
+    elif arr.ndim == 4 and arr.shape[0] == 2 and arr.shape[2:] == (4, 4):
+        P = _checks.rigid_stack(arr[0], "T_femur_patella[0] (T_world_patella)") @ patella.T_pose
+        world_femur = _checks.rigid_stack(arr[1], "T_femur_patella[1] (T_world_femur)")
+    else:
+        raise InputError(f"T_femur_patella: has shape {arr.shape}; expected (N, 4, 4) poses of the patella in "
+                         f"the femur's frame, or a pair of (N, 4, 4) arrays (T_world_patella, T_world_femur)")
+    F = np.broadcast_to(femur.T_pose if world_femur is None else world_femur @ femur.T_pose, P.shape)
+    Rt = np.swapaxes(F[:, :3, :3], 1, 2)
+    Finv = np.zeros(P.shape)
+    Finv[:, :3, :3] = Rt
+    Finv[:, :3, 3] = -np.einsum("nij,nj->ni", Rt, F[:, :3, 3])
+    Finv[:, 3, 3] = 1.0
+    return Finv @ P
+
+
+def _facet_codes(labels, n: int):
+    labels = np.asarray(labels)
+    if labels.shape != (n,):
+        raise InputError(f"labels: shape {labels.shape}, expected ({n},) (one label per patellar face)")
+    unknown = set(np.unique(labels).tolist()) - {"medial", "lateral"}
+    if unknown:
+        raise InputError(f"labels: unknown facet labels {sorted(map(str, unknown))}; use 'medial'/'lateral'")
+    return np.where(labels == "lateral", 0, 1)
+
+
+def _embree_batches(patella, femur, Ms, settings, progress_bar):
+    """Sparse springs of every frame, Embree rays cast for many frames at a time."""
+    index = femur._ray_index("embree")
+    X = patella._ray_rows()
+    c_root, n_root = patella._root._root_centers, patella._root._root_normals
+    n = patella.n_faces
+    per = max(1, _RAYS_PER_BATCH // n)
+    search = BEYOND_SEARCH_FACTOR * settings["max_depth"]
+    facing = "against_ray" if settings["hit_rule"] == "facing" else None
+    out = []
+    for k0 in range(0, len(Ms), per):
+        Mk = Ms[k0:k0 + per]
+        rays = np.empty((len(Mk) * n, 6), dtype=np.float32)
+        for j, M in enumerate(Mk):
+            _pose_rays(X, _pose_block(M, index.backoff), out=rays[j * n:(j + 1) * n])
+
+        def exact_rays(rows, Mk=Mk):
+            f, r = np.divmod(rows, n)
+            R = Mk[f, :3, :3]
+            return (np.einsum("mij,mj->mi", R, c_root[r]) + Mk[f, :3, 3],
+                    -np.einsum("mij,mj->mi", R, n_root[r]))
+
+        rows, t, face, _, nd = index.hits(rays, search, exact_rays, facing)
+        n_dot = -nd
+        f, r = np.divmod(rows, n)
+        out.append((f + k0, r, t, face, n_dot))
+        progress_bar.update(len(Mk))
+    return [np.concatenate(x) for x in zip(*out)]
+
+
+def solve_trajectory(patella: Cartilage, femur: Cartilage, material: Material, T_femur_patella, labels=None,
+                     per_face: bool = False, progress=None, **solve_kwargs) -> Trajectory:
+    """Contact of a whole sequence of poses in one call (a motion, a Monte Carlo sample, a sweep).
+
+    Every frame gives what ``solve(patella.transformed(T_femur_patella[i]), femur, material,
+    **solve_kwargs)`` gives (the test suite checks this frame by frame), summarised per frame;
+    the ray method with the Embree engine casts the rays of many frames in one batch.
+
+    Parameters
+    ----------
+    patella, femur : Cartilage
+        The two surfaces in their own (body) frames.
+    material : Material
+    T_femur_patella : (N, 4, 4) array_like, or a pair of (N, 4, 4) arrays
+        The patella's pose relative to the femur in each frame (``p_femur = T @ p_patella``,
+        applied after the patella's current pose, as :meth:`Cartilage.transformed`); or
+        ``(T_world_patella, T_world_femur)``, both bodies posed in a common frame per frame.
+        Each transform is checked to be rigid (the error names the frame).
+    labels : (n_faces,) array_like of {"medial", "lateral"}, optional
+        Facet of each patellar face (:func:`pfdea.facets.label_facets`): adds :attr:`Trajectory.facets`.
+    per_face : bool
+        Also return the (N, n_faces) arrays ``depth``, ``stress`` and ``in_contact``.
+    progress : bool, optional
+        Show a tqdm progress bar; default: when N > 50 and standard error is a terminal.
+    **solve_kwargs
+        ``method``, ``max_depth_mm``, ``max_normal_dot``, ``hit_rule``, ``engine`` of :func:`solve`.
+
+    Returns
+    -------
+    Trajectory
+        ``frames`` (one row per frame), ``facets`` (long form, with labels), per-face arrays on
+        request.  Frames with springs beyond the search depth give one :class:`ContactWarning`
+        for the whole call, naming them (``frames.n_beyond_search``).
+
+    Raises
+    ------
+    InputError
+        Bad bodies, material or settings (as :func:`solve`), an unknown keyword, transforms of the
+        wrong shape or not rigid, labels that do not match the patellar faces.
+
+    Examples
+    --------
+    >>> import numpy as np, trimesh
+    >>> from pfdea.contact import Cartilage, Material, solve_trajectory
+    >>> square = np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
+    >>> femur = Cartilage(trimesh.Trimesh(10 * square, [[0, 1, 2], [0, 2, 3]]), [2.0, 2.0])
+    >>> patella = Cartilage(trimesh.Trimesh(5 * square, [[0, 2, 1], [0, 3, 2]]), [2.0, 2.0])
+    >>> T = np.tile(np.eye(4), (3, 1, 1)); T[:, 2, 3] = [0.5, -0.5, -1.0]   # apart, 0.5 and 1 mm deep
+    >>> traj = solve_trajectory(patella, femur, Material(), T)
+    >>> traj.frames[["frame", "area_mm2", "force_n"]].round(2).values.tolist()
+    [[0.0, 0.0, 0.0], [1.0, 100.0, 31.91], [2.0, 100.0, 63.82]]
+    """
+    import time
+
+    import pandas as pd
+
+    t0 = time.perf_counter()
+    _check_bodies(patella, femur, material)
+    unknown = sorted(set(solve_kwargs) - set(_SOLVE_KWARGS))
+    if unknown:
+        raise InputError(f"solve_trajectory: unknown keyword(s) {unknown}; solve's are {list(_SOLVE_KWARGS)}")
+    kw = {"method": "ray", "max_depth_mm": 10.0, "max_normal_dot": SEED_THRESHOLD, "hit_rule": "facing",
+          "engine": None, **solve_kwargs}
+    settings = _solve_settings(**kw)
+    Ms = _trajectory_poses(T_femur_patella, patella, femur)
+    N, n = len(Ms), patella.n_faces
+    codes = None if labels is None else _facet_codes(labels, n)
+    if progress is None:
+        import sys
+        progress = N > 50 and bool(getattr(sys.stderr, "isatty", lambda: False)())
+    from tqdm.auto import tqdm
+
+    bar = tqdm(total=N, desc="contact frames", unit="frame", disable=not progress)
+    try:
+        if settings["method"] == "ray" and settings["engine"] == "embree":
+            frame, row, t, face, n_dot = _embree_batches(patella, femur, Ms, settings, bar)
+            max_depth, mnd = settings["max_depth"], settings["max_normal_dot"]
+            ok = n_dot < mnd if settings["hit_rule"] == "facing" else np.ones(len(t), dtype=bool)
+            spring = ok & (t > 0.0) & (t <= max_depth)
+            beyond = (t > max_depth) & ok & (n_dot < 0.0)
+            b_frame, b_row = frame[beyond], row[beyond]
+            frame, row, depth, partner = frame[spring], row[spring], t[spring], face[spring]
+        else:
+            parts, bparts = [], []
+            F = femur.T_pose
+            for i, M in enumerate(Ms):
+                rows, depth_i, partner_i, beyond_rows = _springs(patella._with_pose(F @ M), femur, settings)
+                parts.append((np.full(len(rows), i), rows, depth_i, partner_i))
+                bparts.append((np.full(len(beyond_rows), i), beyond_rows))
+                bar.update(1)
+            frame, row, depth, partner = (np.concatenate(x) for x in zip(*parts))
+            b_frame, b_row = (np.concatenate(x) for x in zip(*bparts))
+    finally:
+        bar.close()
+    frame = frame.astype(np.int64)
+    b_frame = b_frame.astype(np.int64)
+    h = patella.thickness[row] + femur.thickness[partner]
+    stress = material.stress(depth, h)
+    area = patella.areas[row]
+    load = stress * area
+    over = depth >= h
+    # centre of pressure and force in the femur's (given) frame: root-frame geometry by M, then F
+    M_rows = femur.T_pose @ Ms[frame] if len(frame) else np.zeros((0, 4, 4))
+    centre = np.einsum("mij,mj->mi", M_rows[:, :3, :3], patella._root._root_centers[row]) + M_rows[:, :3, 3]
+    normal = np.einsum("mij,mj->mi", M_rows[:, :3, :3], patella._root._root_normals[row])
+
+    def table(group, n_groups, b_group):
+        count = np.bincount(group, minlength=n_groups)
+        force = np.bincount(group, load, n_groups)
+        safe = np.where(force > 0, force, 1.0)
+        peak = np.zeros(n_groups)
+        np.maximum.at(peak, group, stress)
+        cols = {
+            "area_mm2": np.bincount(group, area, n_groups),
+            "mean_mpa": np.bincount(group, stress, n_groups) / np.maximum(count, 1),
+            "peak_mpa": peak,
+            "force_n": force,
+        }
+        for k, axis in enumerate("xyz"):
+            cols[f"cop_{axis}"] = np.where(force > 0, np.bincount(group, load * centre[:, k], n_groups) / safe, 0.0)
+        for k, axis in enumerate("xyz"):
+            cols[f"force_{axis}_n"] = -np.bincount(group, load * normal[:, k], n_groups)
+        cols["n_faces"] = count
+        cols["n_over_thickness"] = np.bincount(group, over, n_groups).astype(np.int64)
+        cols["n_beyond_search"] = np.bincount(b_group, minlength=n_groups)
+        return cols
+
+    cols = table(frame, N, b_frame)
+    frames_df = pd.DataFrame({"frame": np.arange(N), **{c: cols[c] for c in TRAJECTORY_COLUMNS[1:]}})
+    facets_df = None
+    if codes is not None:
+        per_facet = table(frame * 2 + codes[row], 2 * N, b_frame * 2 + codes[b_row])
+        blocks = {c: np.column_stack([per_facet[c][0::2], per_facet[c][1::2], cols[c]]).ravel()
+                  for c in _FACET_COLUMNS[2:]}
+        facets_df = pd.DataFrame({"frame": np.repeat(np.arange(N), 3), "facet": np.tile(["lateral", "medial", "total"], N),
+                                  **blocks})
+    arrays = (None, None, None)
+    if per_face:
+        d_all, s_all, c_all = np.zeros((N, n)), np.zeros((N, n)), np.zeros((N, n), dtype=bool)
+        d_all[frame, row] = depth
+        s_all[frame, row] = stress
+        c_all[frame, row] = True
+        arrays = (d_all, s_all, c_all)
+    notes = ()
+    bad = np.flatnonzero(cols["n_beyond_search"])
+    if len(bad):
+        shown = ", ".join(map(str, bad[:10])) + (", ..." if len(bad) > 10 else "")
+        notes = (f"solve_trajectory: {len(bad)} of {N} frames (frames {shown}) have springs deeper than "
+                 f"max_depth_mm={settings['max_depth']:g} mm, {int(cols['n_beyond_search'].sum())} faces in all "
+                 f"(found by searching to {BEYOND_SEARCH_FACTOR * settings['max_depth']:g} mm): they carry no "
+                 f"load, so area and force are too low there; raise max_depth_mm or check the poses "
+                 f"(Trajectory.frames.n_beyond_search)",)
+        warnings.warn(notes[0], ContactWarning, stacklevel=2)
+    n_bone = int(np.count_nonzero(h == 0)) if material.bone is None else 0
+    if n_bone:
+        notes += (_bone_on_bone_message(n_bone, "solve_trajectory: over all frames, "),)
+        warnings.warn(notes[-1], ContactWarning, stacklevel=2)
+    return Trajectory(frames=frames_df, facets=facets_df, depth=arrays[0], stress=arrays[1], in_contact=arrays[2],
+                      method=settings["method"], law=material.law, hit_rule=settings["hit_rule"],
+                      engine=settings["engine"], max_depth_mm=settings["max_depth"],
+                      seconds=time.perf_counter() - t0, warnings=notes)

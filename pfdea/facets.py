@@ -6,7 +6,7 @@ along the medial-lateral axis, i.e. by the plane through the superior-inferior l
 to the medial-lateral axis ("a line through the inferior apex to the superior-most point").
 
 Here :func:`patellar_frame` follows the seed's construction and returns it in the project's
-anatomical convention (DESIGN.md: x to the subject's right, y anterior, z superior, right-handed):
+anatomical convention (docs/architecture.md: x to the subject's right, y anterior, z superior, right-handed):
 for a right knee x points laterally (exactly the seed's frame); for a left knee x points medially
 (the seed's left-knee frame turned 180 degrees about y, so that z stays superior).
 """
@@ -15,6 +15,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from pfdea import _checks
 from pfdea.errors import InputError
 
 __all__ = ["patellar_frame", "label_facets", "summarize", "FACETS"]
@@ -130,11 +131,11 @@ def label_facets(articular, frame, side: str = "R") -> np.ndarray:
     >>> label_facets(sheet, np.eye(4), side="L").tolist()
     ['lateral', 'medial']
     """
-    from pfdea.contact import Cartilage, _check_rigid
+    from pfdea.contact import Cartilage
     import trimesh
 
     side = _side(side)
-    T = _check_rigid(frame, "frame")
+    T = _checks.rigid(frame, "frame")
     if isinstance(articular, Cartilage):
         centres = articular.centers
     elif isinstance(articular, trimesh.Trimesh):
@@ -167,8 +168,11 @@ def summarize(result, labels, frame=None) -> pd.DataFrame:
         face areas), ``mean_mpa`` (arithmetic mean stress over contacting faces, as the seed's
         ``mean(stress(stress ~= 0))``; 0 without contact), ``peak_mpa`` (0 without contact),
         ``force_n`` (sum of stress x area), ``cop_x``, ``cop_y``, ``cop_z`` (stress x area weighted
-        centroid; 0, 0, 0 without load, which ``n_faces == 0`` / ``force_n == 0`` identify) and
-        ``n_faces`` (contacting faces).
+        centroid; 0, 0, 0 without load, which ``n_faces == 0`` / ``force_n == 0`` identify),
+        ``n_faces`` (contacting faces), ``n_over_thickness`` (of them, springs deeper than the
+        total thickness, ``ContactResult.over_thickness``) and ``n_beyond_search`` (faces of the
+        facet whose spring lies deeper than the search depth and is missing from the totals,
+        ``ContactResult.beyond_search``; anything but 0 means area and force are too low).
 
     Examples
     --------
@@ -185,7 +189,7 @@ def summarize(result, labels, frame=None) -> pd.DataFrame:
     1   medial      50.0    15.96        1
     2    total     100.0    31.91        2
     """
-    from pfdea.contact import ContactResult, _check_rigid
+    from pfdea.contact import ContactResult
 
     if not isinstance(result, ContactResult):
         raise InputError(f"result: expected a pfdea.contact.ContactResult, got {type(result).__name__}")
@@ -198,11 +202,12 @@ def summarize(result, labels, frame=None) -> pd.DataFrame:
         raise InputError(f"labels: unknown facet labels {sorted(map(str, unknown))}; use 'medial'/'lateral'")
     centres = result.centers
     if frame is not None:
-        T = _check_rigid(frame, "frame")
+        T = _checks.rigid(frame, "frame")
         centres = (centres - T[:3, 3]) @ T[:3, :3]
     rows = []
     for facet in FACETS:
-        sel = result.in_contact & ((labels == facet) if facet != "total" else True)
+        in_facet = (labels == facet) if facet != "total" else np.ones(n, dtype=bool)
+        sel = result.in_contact & in_facet
         stress = result.stress[sel]
         load = stress * result.areas[sel]
         force = float(load.sum())
@@ -215,5 +220,7 @@ def summarize(result, labels, frame=None) -> pd.DataFrame:
             "force_n": force,
             "cop_x": float(cop[0]), "cop_y": float(cop[1]), "cop_z": float(cop[2]),
             "n_faces": int(sel.sum()),
+            "n_over_thickness": int(np.count_nonzero(result.over_thickness & sel)),
+            "n_beyond_search": int(np.count_nonzero(result.beyond_search & in_facet)),
         })
     return pd.DataFrame(rows)

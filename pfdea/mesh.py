@@ -32,6 +32,7 @@ from pathlib import Path
 import numpy as np
 import trimesh
 
+from pfdea import _checks
 from pfdea.errors import InputError, PfdeaWarning
 
 __all__ = [
@@ -507,13 +508,7 @@ def check_mesh(mesh, name: str = "mesh") -> trimesh.Trimesh:
     >>> check_mesh(trimesh.creation.box()).is_watertight
     True
     """
-    if not isinstance(mesh, trimesh.Trimesh):
-        raise InputError(f"{name}: expected a trimesh.Trimesh, got {type(mesh).__name__}")
-    if len(mesh.faces) == 0:
-        raise InputError(f"{name}: mesh has no faces")
-    if not np.isfinite(mesh.vertices).all():
-        raise InputError(f"{name}: mesh has NaN or infinite vertex coordinates")
-    return mesh
+    return _checks.mesh(mesh, name)
 
 
 def remesh(mesh: trimesh.Trimesh, edge_mm: float, iterations: int = 10, return_stats: bool = False):
@@ -592,7 +587,7 @@ def remesh(mesh: trimesh.Trimesh, edge_mm: float, iterations: int = 10, return_s
     seconds = time.perf_counter() - t0
     if not return_stats:
         return out
-    from pfdea.thickness import closest_point_on_surface
+    from pfdea.raycast import closest_point_on_surface
 
     _, d_out, _ = closest_point_on_surface(mesh, out.vertices)
     _, d_in, _ = closest_point_on_surface(out, mesh.vertices)
@@ -708,7 +703,7 @@ def boundary_loops(mesh) -> list:
 
 def _two_sided_fraction(mesh: trimesh.Trimesh, max_mm: float = TWO_SIDED_MAX_MM, n_sample: int = 2000) -> float:
     """Fraction of (sampled) faces whose +n or -n ray meets a non-adjacent face within ``max_mm``."""
-    from pfdea.thickness import first_ray_hit
+    from pfdea.raycast import first_ray_hit
 
     n = len(mesh.faces)
     idx = np.arange(n) if n <= n_sample else np.sort(np.random.default_rng(0).choice(n, n_sample, replace=False))
@@ -1318,7 +1313,7 @@ def orient_away_from(mesh: trimesh.Trimesh, body) -> trimesh.Trimesh:
     mesh = check_mesh(mesh, "mesh")
     centres = mesh.triangles_center
     if isinstance(body, trimesh.Trimesh):
-        from pfdea.thickness import closest_point_on_surface
+        from pfdea.raycast import closest_point_on_surface
 
         q, _, _ = closest_point_on_surface(check_mesh(body, "body"), centres)
     else:

@@ -5,12 +5,12 @@ import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from pfdea import bench
-from pfdea.contact import Cartilage, Material, solve
+from pfdea import testing
+from pfdea.contact import Material, solve
 from pfdea.facets import label_facets, patellar_frame
 
 SETTINGS = settings(max_examples=12, deadline=None, derandomize=True)
-SPHERE = bench.sphere_on_layer(1.0, depth_mm=1.2)
+SPHERE = testing.sphere_on_layer(1.0, depth_mm=1.2)
 
 
 def rigid(rotvec, shift):
@@ -66,12 +66,12 @@ def test_stress_is_linear_in_E(E1, E2, nu, method):
 def _patella_like(seed):
     """An asymmetric dome (wider lateral facet), normals toward -y (posterior), landmarks, right knee."""
     rng = np.random.default_rng(seed)
-    pts, tri = bench._hex_lattice(1.5, 20.0)
+    pts, tri = testing.hex_lattice(1.5, 20.0)
     x, z = pts[:, 0], pts[:, 1]
     keep = (x / 22) ** 2 + (z / 20) ** 2 <= 1
     tri = tri[keep[tri].all(axis=1)]
     y = 0.04 * (x - 4) ** 2 + 0.01 * z ** 2 + 0.2 * rng.standard_normal(len(x))  # rims anterior of the ridge
-    mesh = bench._sheet(np.column_stack([x, -10 + y, z]), tri, normal_sign_z=None,
+    mesh = testing.sheet(np.column_stack([x, -10 + y, z]), tri, normal_sign_z=None,
                         outward_from=lambda c: c + [0.0, 1.0, 0.0])
     mesh.remove_unreferenced_vertices()
     v = mesh.vertices

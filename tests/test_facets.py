@@ -2,9 +2,8 @@
 import numpy as np
 import pandas as pd
 import pytest
-import trimesh
 
-from pfdea import bench
+from pfdea import testing
 from pfdea.contact import Material, solve
 from pfdea.errors import InputError
 from pfdea.facets import FACETS, label_facets, patellar_frame, summarize
@@ -68,7 +67,7 @@ def test_patellar_frame_rejects_bad_input(kwargs, match):
 
 
 def test_labels_split_at_the_plane_through_sup_inf():
-    patella, _ = bench.flat_on_flat(1.0)                 # square in z = -0.5, x, y in [-5, 5]
+    patella, _ = testing.flat_on_flat(1.0)                 # square in z = -0.5, x, y in [-5, 5]
     T = np.eye(4)
     T[0, 3] = 1.0                                         # division plane x = 1
     labels = label_facets(patella, T, side="R")
@@ -81,13 +80,13 @@ def test_labels_split_at_the_plane_through_sup_inf():
 
 
 def test_summarize_sums_means_peaks_and_centre_of_pressure():
-    patella, femur = bench.flat_on_flat(1.0, femur_thickness=lambda c: 2.0 + 0.1 * c[:, 0])
+    patella, femur = testing.flat_on_flat(1.0, femur_thickness=lambda c: 2.0 + 0.1 * c[:, 0])
     res = solve(patella, femur, Material())
     labels = np.where(patella.centers[:, 0] > 0, "lateral", "medial")
     table = summarize(res, labels)
     assert list(table.facet) == list(FACETS)
     assert list(table.columns) == ["facet", "area_mm2", "mean_mpa", "peak_mpa", "force_n", "cop_x", "cop_y", "cop_z",
-                                   "n_faces"]
+                                   "n_faces", "n_over_thickness", "n_beyond_search"]
     row = table.set_index("facet")
     for col in ("area_mm2", "force_n", "n_faces"):
         assert row.loc["total", col] == pytest.approx(row.loc["lateral", col] + row.loc["medial", col])
@@ -107,7 +106,7 @@ def test_summarize_sums_means_peaks_and_centre_of_pressure():
 
 
 def test_summarize_without_contact_is_nan_free():
-    patella, femur = bench.flat_on_flat(2.0, depth_mm=-1.0)   # 1 mm apart
+    patella, femur = testing.flat_on_flat(2.0, depth_mm=-1.0)   # 1 mm apart
     res = solve(patella, femur, Material())
     table = summarize(res, np.full(patella.n_faces, "medial"))
     assert not table.isna().any().any()
@@ -116,7 +115,7 @@ def test_summarize_without_contact_is_nan_free():
 
 @pytest.mark.parametrize("labels, match", [(["medial"], "shape"), (None, "unknown")])
 def test_summarize_rejects_bad_labels(labels, match):
-    patella, femur = bench.flat_on_flat(2.0)
+    patella, femur = testing.flat_on_flat(2.0)
     res = solve(patella, femur, Material())
     if labels is None:
         labels = np.full(patella.n_faces, "middle")
@@ -127,7 +126,7 @@ def test_summarize_rejects_bad_labels(labels, match):
 
 
 def test_lenhart_facets():
-    knee = bench.lenhart_knee()
+    knee = testing.lenhart_knee()
     if knee is None:
         pytest.skip("Lenhart 2015 knee geometry not present")
     patella, femur, T = knee
@@ -140,3 +139,23 @@ def test_lenhart_facets():
     posed = patella.transformed(T)
     table = summarize(solve(posed, femur, Material()), labels, frame=T @ frame).set_index("facet")
     assert table.loc["total", "force_n"] > 0 and not table.isna().any().any()
+
+
+def test_summarize_counts_over_thickness_and_beyond_search_springs_per_facet():
+    # a flat patella 5 mm into the femoral layer (h = 4 mm: every spring over-compressed), and the
+    # same 12 mm deep with a 10 mm search: every spring is beyond the search and missing
+    patella, femur = testing.flat_on_flat(2.0, depth_mm=5.0)
+    labels = np.where(patella.centers[:, 0] > 1.0, "lateral", "medial")
+    n_lat = int((labels == "lateral").sum())
+    row = summarize(solve(patella, femur, Material()), labels).set_index("facet")
+    assert row.loc["lateral", "n_over_thickness"] == n_lat
+    assert row.loc["medial", "n_over_thickness"] == patella.n_faces - n_lat
+    assert row.loc["total", "n_over_thickness"] == patella.n_faces
+    assert (row["n_beyond_search"] == 0).all()
+    deep, femur = testing.flat_on_flat(2.0, depth_mm=12.0)
+    with pytest.warns(UserWarning, match="max_depth_mm"):
+        res = solve(deep, femur, Material())
+    row = summarize(res, labels).set_index("facet")
+    assert row.loc["lateral", "n_beyond_search"] == n_lat
+    assert row.loc["total", "n_beyond_search"] == patella.n_faces
+    assert (row["n_over_thickness"] == 0).all() and (row["n_faces"] == 0).all()

@@ -1,6 +1,5 @@
 """Tests of pfdea.synth.specimens: shapes, thickness targets (seed 4.1.2), poses, film, determinism."""
 import json
-from pathlib import Path
 
 import numpy as np
 import pytest

@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from pfdea import raycast
 from pfdea.errors import InputError
 from pfdea.mesh import load
 from pfdea.paths import knee_geometry_dir
@@ -195,3 +196,58 @@ def test_lenhart_knee_thickness_matches_its_source_notes():
     near = cartilage_thickness(fem_cart, fem_bone, method="nearest", min_mm=1.0, max_mm=10.0)
     assert np.median(np.abs(near[hits] - fem_h[hits])) < 0.1
     assert (near[hits] <= fem_h[hits] + 1e-9).all()  # a ray is never shorter than the nearest distance
+
+
+# ------------------------------------------------------------------------------------------------
+# the two ray engines (pfdea.raycast)
+ENGINES = [e for e in raycast.ENGINES if e == "exact" or raycast.embree_available()]
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_first_ray_hit_engines_match_trimesh(engine):
+    rng = np.random.default_rng(7)
+    target = trimesh.creation.icosphere(subdivisions=3, radius=10.0)
+    target.apply_transform(trimesh.transformations.rotation_matrix(0.4, [1, 2, 0], point=[5, 0, 0]))
+    origins = rng.uniform(-25, 25, size=(400, 3))
+    directions = rng.uniform(-12, 12, size=(400, 3)) - origins
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    loc, ray_i, _ = target.ray.intersects_location(origins, directions, multiple_hits=True)
+    ref = np.full(len(origins), np.inf)
+    np.minimum.at(ref, ray_i, np.linalg.norm(loc - origins[ray_i], axis=1))
+    ref[ref > 30.0] = np.inf
+    t, _ = first_ray_hit(target, origins, directions, max_distance=30.0, engine=engine)
+    assert np.array_equal(np.isfinite(t), np.isfinite(ref)) and np.isfinite(t).sum() > 100
+    np.testing.assert_allclose(t[np.isfinite(t)], ref[np.isfinite(ref)], atol=1e-9)
+
+
+@pytest.mark.skipif("embree" not in ENGINES, reason="open3d RaycastingScene not importable")
+def test_ray_index_is_rebuilt_when_the_mesh_changes():
+    sheet = grid_sheet(size=10.0, n=6, z=0.0)
+    up = [[0.0, 0.0, 3.0]], [[0.0, 0.0, -1.0]]
+    assert first_ray_hit(sheet, *up, max_distance=10.0, engine="embree")[0][0] == pytest.approx(3.0)
+    sheet.vertices[:, 2] += 1.0                       # the cached scene must not answer any more
+    assert first_ray_hit(sheet, *up, max_distance=10.0, engine="embree")[0][0] == pytest.approx(2.0)
+    assert first_ray_hit(sheet, *up, max_distance=10.0, engine="exact")[0][0] == pytest.approx(2.0)
+
+
+@pytest.mark.skipif("embree" not in ENGINES, reason="open3d RaycastingScene not importable")
+def test_thickness_by_ray_engines_agree(spheres):
+    cartilage, bone = spheres
+    a, ra = cartilage_thickness(cartilage, bone, method="ray", engine="exact", return_report=True)
+    b, rb = cartilage_thickness(cartilage, bone, method="ray", engine="embree", return_report=True)
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(ra.ray_fallback, rb.ray_fallback)
+    with pytest.raises(InputError, match="engine="):
+        cartilage_thickness(cartilage, bone, method="ray", engine="cuda")
+
+
+@pytest.mark.skipif(LENHART is None or "embree" not in ENGINES, reason="Lenhart knee or open3d missing")
+def test_lenhart_thickness_by_ray_engines_agree():
+    fem_cart = load(LENHART / "lenhart2015-R-femur-cartilage.stl", units="m")
+    fem_bone = load(LENHART / "lenhart2015-R-femur-subchondral-bone.stl", units="m")
+    kw = {"method": "ray", "min_mm": 1.0, "max_mm": 10.0, "return_report": True}
+    a, ra = cartilage_thickness(fem_cart, fem_bone, engine="exact", **kw)
+    b, rb = cartilage_thickness(fem_cart, fem_bone, engine="embree", **kw)
+    close = np.abs(a - b) <= 1e-4
+    assert close.mean() >= 0.999, np.abs(a - b).max()
+    assert len(np.setxor1d(ra.ray_fallback, rb.ray_fallback)) <= 0.001 * len(a)

@@ -7,6 +7,7 @@ module                        reproduces                                        
 :mod:`pfdea.aims.validation`     Aim 2: model building and film validation (ch. 4)   02, 03
 :mod:`pfdea.aims.gait`           Aim 3: the gait cohort (ch. 5, App. D)              04
 :mod:`pfdea.aims.sensitivity`    Appendix C and kinematic uncertainty                05
+:mod:`pfdea.aims.seating`        load-driven Aim 2 and Appendix C (beyond the seed)  07
 :mod:`pfdea.aims.study`          orchestration (``pfdea run``)                       all
 ============================  ==================================================  ========
 

@@ -1,6 +1,6 @@
 """Aim 3: patellofemoral contact stress of a gait cohort (seed chapter 5 and Appendix D).
 
-For each subject of ``data/raw/cohort`` (DESIGN "Data layout"; the phantom writes the same):
+For each subject of ``data/raw/cohort`` (the data layout of docs/architecture.md; the phantom writes the same):
 
 1. **MR-to-CT shape matching** of femur and patella (App. D.1.1-D.1.2): paired anatomical
    landmarks, then ICP of the MR bone onto the CT bone

@@ -325,7 +325,7 @@ def seating_poses(seatings: pd.DataFrame) -> pd.DataFrame:
     out = []
     for mode, g in seatings.groupby("mode", sort=False):
         ok = g[g.converged]
-        row = {"mode": mode, "n": len(g), "n_converged": int(len(ok))}
+        row = {"mode": mode, "n": len(g), "n_converged": len(ok)}
         for c in cols:
             v = ok[c].to_numpy(float)
             row[f"{c}_median"] = float(np.median(v)) if len(v) else np.nan
@@ -389,10 +389,6 @@ def agreement_summary(agreement: pd.DataFrame, keys=AGREEMENT_KEYS) -> pd.DataFr
         raise InputError("agreement_summary: needs the kinematic mode's rows")
     keys = [k for k in keys if k in wide.index]
     out = wide.loc[keys, modes].reset_index().rename_axis(columns=None)
-    loa = {}
-    for k in keys:
-        if k.endswith("_ba_lower") or k.endswith("_ba_upper"):
-            loa.setdefault(k.rsplit("_", 1)[0], []).append(k)
     for mode in modes:
         if mode == KINEMATIC:
             continue
@@ -403,10 +399,10 @@ def agreement_summary(agreement: pd.DataFrame, keys=AGREEMENT_KEYS) -> pd.DataFr
                 better.append(bool(sea > kin))
             elif k.endswith("ba_bias") or k == "ba_bias_mean_of_four":
                 better.append(bool(abs(sea) < abs(kin)))
-            elif k.endswith("_ba_lower") or k.endswith("_ba_upper"):
+            elif k.endswith(("_ba_lower", "_ba_upper")):
                 lo, hi = (k.rsplit("_", 1)[0] + s for s in ("_lower", "_upper"))
-                width = lambda m: float(wide.loc[hi, m] - wide.loc[lo, m])   # noqa: E731
-                better.append(bool(width(mode) < width(KINEMATIC)))
+                widths = [float(wide.loc[hi, m] - wide.loc[lo, m]) for m in (mode, KINEMATIC)]
+                better.append(bool(widths[0] < widths[1]))
             else:
                 better.append(None)
         out[f"better_{mode}"] = better
@@ -445,19 +441,7 @@ def map_summary(maps: pd.DataFrame) -> pd.DataFrame:
 
 
 # ------------------------------------------------------------------------ Appendix C, both modes
-def _femoral_axes(model):
-    from pfdea.frames import anatomical_frame
-
-    return anatomical_frame("femur", model.femur.landmarks, side=model.side)[:3, :3]
-
-
-def _patella_centre(model, T):
-    origin = np.asarray(model.patella.frame, float)[:3, 3]
-    T = np.asarray(T, float)
-    return T[:3, :3] @ origin + T[:3, 3]
-
-
-def seated_monte_carlo(model, poses: dict, tibia_poses: dict, sd_mm=0.7, sd_deg=0.9, n_draws: int = 50,
+def seated_monte_carlo(model, poses: dict, tibia_poses: dict, sd_mm=0.7, sd_deg=0.9, n_draws: int = 200,
                        seed: int = 0, dofs: str = "all", material=None, method: str = "ray",
                        progress: bool = False) -> pd.DataFrame:
     """:func:`pfdea.aims.sensitivity.kinematic_monte_carlo` in load-driven mode.
@@ -506,7 +490,7 @@ def seated_monte_carlo(model, poses: dict, tibia_poses: dict, sd_mm=0.7, sd_deg=
     nominal = pd.DataFrame([[-1] + [0.0] * 6], columns=draws.columns)
     table = pd.concat([nominal, draws], ignore_index=True)
     comps = table[list(_sens.PERTURBATION_AXES)].to_numpy()
-    axes = _femoral_axes(model)
+    axes = _sens.femoral_axes(model)
     material = _val.BASE_MATERIAL if material is None else material
     F = np.asarray(model.patella.frame, float)
     rows = []
@@ -514,7 +498,7 @@ def seated_monte_carlo(model, poses: dict, tibia_poses: dict, sd_mm=0.7, sd_deg=
     for position, T in poses.items():
         T = np.asarray(T, float)
         tendon = tendon_geometry(model, T, tibia_poses[position])
-        centre = _patella_centre(model, T)
+        centre = _sens.patella_centre(model, T)
         P_nominal = None
         for draw, c in zip(table.draw, comps):
             delta = _sens.perturbation(c[:3], c[3:], centre, axes)
@@ -544,7 +528,7 @@ def seated_monte_carlo(model, poses: dict, tibia_poses: dict, sd_mm=0.7, sd_deg=
     return pd.concat(rows, ignore_index=True)
 
 
-def monte_carlo(model, poses: dict, tibia_poses: dict, sd_mm=0.7, sd_deg=0.9, n_draws: int = 50, seed: int = 0,
+def monte_carlo(model, poses: dict, tibia_poses: dict, sd_mm=0.7, sd_deg=0.9, n_draws: int = 200, seed: int = 0,
                 dofs=DOFS, material=None, method: str = "ray", progress: bool = False) -> pd.DataFrame:
     """The kinematic Monte Carlo (:func:`pfdea.aims.sensitivity.kinematic_monte_carlo`, unchanged) and
     :func:`seated_monte_carlo` for each of ``dofs``, on the same draws; a leading ``mode`` column.
@@ -738,7 +722,7 @@ def plot_agreement(ax, ratios: pd.DataFrame, metric: str = "mean"):
 # ---------------------------------------------------------------------------------- the study
 #: Parameters of the load-driven study (:func:`build`, :func:`study_tables`).
 DEFAULTS = {"specimens": [1, 2], "positions": None, "dofs": list(DOFS), "method": "ray", "max_depth_mm": 10.0,
-            "mc_specimen": _sens.SPECIMEN, "mc_positions": list(_sens.MC_POSITIONS), "n_draws": 50, "seed": 0,
+            "mc_specimen": _sens.SPECIMEN, "mc_positions": list(_sens.MC_POSITIONS), "n_draws": 200, "seed": 0,
             "scenario": "upper"}
 
 

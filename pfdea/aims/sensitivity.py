@@ -392,13 +392,15 @@ def model_variants(model, poses: dict, variants=tuple(VARIANTS), base: Material 
 
 
 # --------------------------------------------------------------------------- kinematic uncertainty
-def _femoral_axes(model) -> np.ndarray:
+def femoral_axes(model) -> np.ndarray:
+    """Columns: the femur's anatomical x, y, z axes in its MR frame (the axes of the perturbations)."""
     from pfdea.frames import anatomical_frame
 
     return anatomical_frame("femur", model.femur.landmarks, side=model.side)[:3, :3]
 
 
-def _patella_centre(model, T_femur_patella) -> np.ndarray:
+def patella_centre(model, T_femur_patella) -> np.ndarray:
+    """The patellar frame's origin posed by ``T_femur_patella`` (the centre of the perturbations)."""
     origin = np.asarray(model.patella.frame, float)[:3, 3]
     T = np.asarray(T_femur_patella, float)
     return T[:3, :3] @ origin + T[:3, 3]
@@ -508,13 +510,13 @@ def kinematic_monte_carlo(model, poses: dict, sd_mm=0.7, sd_deg=0.9, n_draws: in
     draws = draw_perturbations(n_draws, sd_mm, sd_deg, seed)
     nominal = pd.DataFrame([[-1] + [0.0] * 6], columns=draws.columns)
     table = pd.concat([nominal, draws], ignore_index=True)
-    axes = _femoral_axes(model)
+    axes = femoral_axes(model)
     material = BASE_MATERIAL if material is None else material
     comps = table[list(PERTURBATION_AXES)].to_numpy()
     rows = []
     bar = tqdm(total=len(poses) * len(table), desc="Monte Carlo poses", disable=None if progress else True)
     for position, T in poses.items():
-        centre = _patella_centre(model, T)
+        centre = patella_centre(model, T)
         for draw, c in zip(table.draw, comps):
             s = _perturbed_summary(model, T, c, centre, axes, material, method)
             s.insert(0, "position", position)
@@ -695,11 +697,11 @@ def pose_sensitivity(model, poses: dict, step_mm: float = 0.5, step_deg: float =
     for name, v in (("step_mm", step_mm), ("step_deg", step_deg)):
         if not np.isfinite(v) or v <= 0:
             raise InputError(f"{name}: {v!r} must be a positive number")
-    axes = _femoral_axes(model)
+    axes = femoral_axes(model)
     material = BASE_MATERIAL if material is None else material
     out = []
     for position, T in poses.items():
-        centre = _patella_centre(model, T)
+        centre = patella_centre(model, T)
         f0 = facet_summary(model, solve_pose(model, T, material, method)).set_index("facet")
         for k, axis in enumerate(PERTURBATION_AXES):
             step = step_mm if k < 3 else step_deg

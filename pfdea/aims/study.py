@@ -29,6 +29,7 @@ STEPS = (
     ("validation", "specimens"),
     ("gait", "cohort"),
     ("sensitivity", "specimens"),
+    ("seating", "specimens"),
 )
 
 

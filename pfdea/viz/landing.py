@@ -20,6 +20,7 @@ import base64
 import datetime as _dt
 import hashlib
 import html
+import io
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +30,68 @@ import pandas as pd
 
 from pfdea.errors import InputError
 from pfdea.paths import NOTEBOOKS, PROCESSED, REPORTS
+
+META_DIR = "_meta"
+
+
+def notebook_paths(folder: str | Path = NOTEBOOKS) -> list[Path]:
+    """The numbered notebooks (``NN_name.ipynb``) of ``folder``, in order.
+
+    Examples
+    --------
+    >>> [p.name[:2] for p in notebook_paths()] == sorted(p.name[:2] for p in notebook_paths())
+    True
+    """
+    folder = Path(folder)
+    return sorted(p for p in folder.glob("[0-9][0-9]_*.ipynb"))
+
+
+def _image_outputs(cell):
+    for out in cell.get("outputs", []):
+        data = out.get("data", {}) if out.get("output_type") in ("display_data", "execute_result") else {}
+        if "image/png" in data:
+            yield data["image/png"]
+
+
+def key_figure(nb, keyword: str | None = None) -> bytes | None:
+    """PNG bytes of a notebook's key figure: the first image output of the first code cell whose
+    source contains ``keyword`` (else the notebook's first image); None when it has no image.
+
+    Examples
+    --------
+    >>> import nbformat
+    >>> nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("plot_a()"), nbformat.v4.new_code_cell("plot_b()")])
+    >>> nb.cells[0].outputs = [nbformat.v4.new_output("display_data", {"image/png": "QQ=="})]
+    >>> nb.cells[1].outputs = [nbformat.v4.new_output("display_data", {"image/png": "Qg=="})]
+    >>> key_figure(nb, "plot_b"), key_figure(nb, "nothing")
+    (b'B', b'A')
+    """
+    cells = [c for c in nb.cells if c.cell_type == "code"]
+    chosen = [c for c in cells if keyword and keyword in c.source] + cells
+    for cell in chosen:
+        for png in _image_outputs(cell):
+            return base64.b64decode(png if isinstance(png, str) else "".join(png))
+    return None
+
+
+def thumbnail(png: bytes, width: int = 480) -> bytes:
+    """The PNG scaled down to ``width`` pixels (kept as is when narrower).
+
+    Examples
+    --------
+    >>> from PIL import Image
+    >>> buf = io.BytesIO(); Image.new("RGB", (1000, 500), "white").save(buf, "PNG")
+    >>> Image.open(io.BytesIO(thumbnail(buf.getvalue(), 200))).size
+    (200, 100)
+    """
+    from PIL import Image
+
+    img = Image.open(io.BytesIO(png))
+    if img.width > width:
+        img = img.resize((width, max(1, round(img.height * width / img.width))), Image.LANCZOS)
+    out = io.BytesIO()
+    img.save(out, "PNG", optimize=True)
+    return out.getvalue()
 
 __all__ = ["Headline", "BADGES", "KEY_FIGURES", "headlines", "provenance", "write_index", "key_figure_keyword"]
 
@@ -326,7 +389,6 @@ def _stored_figure(path: Path):
     """Key figure of the notebook's stored outputs (used when it was not run by ``pfdea report``)."""
     import nbformat
 
-    from pfdea.viz.report import key_figure, thumbnail
 
     try:
         nb = nbformat.read(path, as_version=4)
@@ -379,7 +441,6 @@ def write_index(out_dir=REPORTS, processed_dir=PROCESSED, notebooks_dir=NOTEBOOK
     a notebook never run by it shows the key figure of its stored outputs (said so on the page).
     """
     from pfdea import __version__
-    from pfdea.viz.report import META_DIR, notebook_paths
 
     out_dir, processed_dir = Path(out_dir), Path(processed_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

@@ -145,8 +145,8 @@ def bland_altman_plot(ax, model, reference, ba=None, label=None, unit="ratio, no
     reference = np.asarray(reference, dtype=float)
     ba = ba if ba is not None else stats.bland_altman(model, reference)
     ax.scatter((model + reference) / 2, model - reference, label=label, **scatter_kw)
-    for y, style in ((ba.bias, "-"), (ba.lower, "--"), (ba.upper, "--")):
-        ax.axhline(y, color="0.3", linestyle=style, linewidth=1)
+    for y, linestyle in ((ba.bias, "-"), (ba.lower, "--"), (ba.upper, "--")):
+        ax.axhline(y, color="0.3", linestyle=linestyle, linewidth=1)
     ax.set_xlabel(f"mean of model and reference ({unit})")
     ax.set_ylabel(f"model - reference ({unit})")
     return ax

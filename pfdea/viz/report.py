@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import base64
 import datetime as _dt
-import io
 import json
 import os
 import re
@@ -20,23 +19,9 @@ from pathlib import Path
 
 from pfdea.errors import InputError
 from pfdea.paths import NOTEBOOKS, REPORTS
+from pfdea.viz.landing import META_DIR, key_figure, notebook_paths, thumbnail
 
 #: Folder (inside the reports folder) of each executed notebook's key figure and run record.
-META_DIR = "_meta"
-
-
-def notebook_paths(folder: str | Path = NOTEBOOKS) -> list[Path]:
-    """The numbered notebooks (``NN_name.ipynb``) of ``folder``, in order.
-
-    Examples
-    --------
-    >>> [p.name[:2] for p in notebook_paths()] == sorted(p.name[:2] for p in notebook_paths())
-    True
-    """
-    folder = Path(folder)
-    return sorted(p for p in folder.glob("[0-9][0-9]_*.ipynb"))
-
-
 def _title(nb) -> str:
     for cell in nb.cells:
         if cell.cell_type == "markdown":
@@ -210,54 +195,6 @@ def export_html(nb, out_path: str | Path) -> Path:
     out_path.parent.mkdir(parents=True, exist_ok=True)
     out_path.write_text(body, encoding="utf-8")
     return out_path
-
-
-def _image_outputs(cell):
-    for out in cell.get("outputs", []):
-        data = out.get("data", {}) if out.get("output_type") in ("display_data", "execute_result") else {}
-        if "image/png" in data:
-            yield data["image/png"]
-
-
-def key_figure(nb, keyword: str | None = None) -> bytes | None:
-    """PNG bytes of a notebook's key figure: the first image output of the first code cell whose
-    source contains ``keyword`` (else the notebook's first image); None when it has no image.
-
-    Examples
-    --------
-    >>> import nbformat
-    >>> nb = nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("plot_a()"), nbformat.v4.new_code_cell("plot_b()")])
-    >>> nb.cells[0].outputs = [nbformat.v4.new_output("display_data", {"image/png": "QQ=="})]
-    >>> nb.cells[1].outputs = [nbformat.v4.new_output("display_data", {"image/png": "Qg=="})]
-    >>> key_figure(nb, "plot_b"), key_figure(nb, "nothing")
-    (b'B', b'A')
-    """
-    cells = [c for c in nb.cells if c.cell_type == "code"]
-    chosen = [c for c in cells if keyword and keyword in c.source] + cells
-    for cell in chosen:
-        for png in _image_outputs(cell):
-            return base64.b64decode(png if isinstance(png, str) else "".join(png))
-    return None
-
-
-def thumbnail(png: bytes, width: int = 480) -> bytes:
-    """The PNG scaled down to ``width`` pixels (kept as is when narrower).
-
-    Examples
-    --------
-    >>> from PIL import Image
-    >>> buf = io.BytesIO(); Image.new("RGB", (1000, 500), "white").save(buf, "PNG")
-    >>> Image.open(io.BytesIO(thumbnail(buf.getvalue(), 200))).size
-    (200, 100)
-    """
-    from PIL import Image
-
-    img = Image.open(io.BytesIO(png))
-    if img.width > width:
-        img = img.resize((width, max(1, round(img.height * width / img.width))), Image.LANCZOS)
-    out = io.BytesIO()
-    img.save(out, "PNG", optimize=True)
-    return out.getvalue()
 
 
 def write_run_record(nb, path: Path, out_dir: Path, seconds: float) -> Path:

@@ -1,0 +1,211 @@
+"""Ray-engine benchmark: Embree against the exact float64 engine, the seed method, trimesh and the
+bare Embree cast, per pose and over a whole trajectory (``python -m pfdea.bench``).
+
+Printed in one run, so that every ratio compares timings of the same process on the same machine:
+
+* per pose, on the Lenhart 2015 knee (6,052 patellar x 29,782 femoral faces, the benchmark's native
+  pose of :func:`pfdea.testing.lenhart_knee`) and on the phantom knee of :mod:`pfdea.synth` at a
+  0.25 mm edge (about 50k x 160k faces, specimen 1 at 30 degrees, neutral):
+
+  - ``embree``: :func:`pfdea.contact.solve` as a user calls it (default ray method and engine);
+  - ``floor``: a bare ``RaycastingScene.cast_rays`` of the same rays (what the engine cannot beat);
+  - ``exact``: the same solve with the float64 reference engine (``engine="exact"``);
+  - ``seed``: the dissertation's method (``method="seed"``);
+  - ``trimesh``: trimesh's own intersector (``trimesh.ray.ray_triangle``) answering the same
+    depth query (:func:`pfdea.testing.trimesh_depth`);
+
+  with the agreement of the two engines (largest depth difference, faces whose contact differs);
+* frames per second of :func:`pfdea.contact.solve_trajectory` (per-frame and per-facet summaries
+  included) over the 251 frames of OpenSim JAM's passive flexion of the same knee (its model's
+  kinematics, read with :mod:`pfdea.opensim`; a synthetic 251-frame path when that is unavailable).
+
+Targets (issue 10): Lenhart default ray <= 2 x the bare cast, >= 100 x faster than trimesh,
+<= 2 ms a pose; phantom at 0.25 mm <= 50 ms a pose; trajectory >= 300 frames a second.
+"""
+from __future__ import annotations
+
+import time
+import warnings
+
+import numpy as np
+import pandas as pd
+
+from pfdea.contact import (
+    ContactWarning,
+    Material,
+    patella_rays,
+    solve,
+    solve_trajectory,
+)
+
+__all__ = ["run", "lenhart_trajectory", "phantom_case"]
+
+
+def _median_ms(fn, repeats: int, warm_up: bool = True) -> float:
+    """Median wall time (ms) of ``repeats`` calls (after one warm-up call unless told otherwise)."""
+    if warm_up:
+        fn()
+    times = []
+    for _ in range(max(1, repeats)):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * float(np.median(times))
+
+
+def _floor(patella, femur):
+    """The bare Embree cast of the rays ``solve`` casts for this pose (a callable)."""
+    index = femur.ray_index("embree")
+    rays = patella_rays(patella, femur)
+    return lambda: index.cast(rays)
+
+
+def phantom_case(edge_mm: float = 0.25, flexion_deg: float = 30.0):
+    """``(patella posed, femur)`` of phantom specimen 1 at ``edge_mm`` and a true position pose.
+
+    Examples
+    --------
+    >>> p, f = phantom_case(3.0)
+    >>> p.n_faces < f.n_faces
+    True
+    """
+    from pfdea.model import JointModel
+    from pfdea.synth.specimens import KneeShape, knee_surfaces, landmarks, pf_pose
+
+    shape = KneeShape.specimen(1)
+    meshes = knee_surfaces(shape, float(edge_mm), bone_edge_mm=max(float(edge_mm), 1.5))
+    model = JointModel.from_meshes(meshes, landmarks(shape), side=shape.side, name="phantom")
+    T = pf_pose(shape, flexion_deg, "neutral")["T_femur_patella"]
+    return model.patella.cartilage.transformed(T), model.femur.cartilage
+
+
+def lenhart_trajectory(patella):
+    """``(T_femur_patella (251, 4, 4), source)``: JAM's passive flexion of the Lenhart knee.
+
+    Falls back to a synthetic 251-frame path (the native pose pressed in and out) when
+    :mod:`pfdea.opensim` or the JAM files are not available.
+    """
+    from pfdea import paths
+    from pfdea.testing import LENHART_NATIVE_OVERLAP_MM, LENHART_TOUCH_TX_MM
+
+    try:
+        from pfdea import opensim
+
+        folder = paths.knee_geometry_dir()
+        model = opensim.read_model(folder / "lenhart2015.osim")
+        coords = opensim.coordinate_values(opensim.read_storage(folder / "passive_flexion_states.sto"), model)
+        T = opensim.body_transform(model, "femur_distal_r", "patella_r", coords=coords)
+        return np.asarray(T, dtype=float), "OpenSim JAM passive flexion, 0-90 deg"
+    except Exception as err:  # noqa: BLE001 - any failure: use the synthetic path, and say so
+        n = 251
+        T = np.tile(np.eye(4), (n, 1, 1))
+        T[:, 0, 3] = LENHART_TOUCH_TX_MM - LENHART_NATIVE_OVERLAP_MM * np.sin(np.linspace(0, np.pi, n)) * 2.0
+        return T, f"synthetic press in and out ({type(err).__name__}: {err})"
+
+
+def _pose_rows(case, patella, femur, repeats, trimesh_repeats):
+    from trimesh.ray.ray_triangle import RayMeshIntersector
+
+    from pfdea.testing import trimesh_depth
+
+    material = Material()
+    embree = solve(patella, femur, material, engine="embree")
+    exact = solve(patella, femur, material, engine="exact")
+    times = {
+        "embree": _median_ms(lambda: solve(patella, femur, material), repeats),
+        "floor": _median_ms(_floor(patella, femur), repeats),
+        "exact": _median_ms(lambda: solve(patella, femur, material, engine="exact"), max(1, repeats // 10)),
+        "seed": _median_ms(lambda: solve(patella, femur, material, method="seed"), max(1, repeats // 10)),
+    }
+    if trimesh_repeats:
+        intersector = RayMeshIntersector(femur.surface)
+        times["trimesh"] = _median_ms(lambda: trimesh_depth(intersector, patella, femur.normals), trimesh_repeats,
+                                      warm_up=trimesh_repeats > 1)
+    else:
+        times["trimesh"] = float("nan")
+    either = embree.in_contact | exact.in_contact
+    return {
+        "case": case, "patella_faces": patella.n_faces, "femur_faces": femur.n_faces,
+        **{f"{k}_ms": v for k, v in times.items()},
+        "embree/floor": times["embree"] / times["floor"],
+        "trimesh/embree": times["trimesh"] / times["embree"],
+        "exact/embree": times["exact"] / times["embree"],
+        "seed/embree": times["seed"] / times["embree"],
+        "max|embree-exact| mm": float(np.abs(embree.depth - exact.depth)[either].max(initial=0.0)),
+        "contact faces": int(exact.in_contact.sum()),
+        "mask differences": int((embree.in_contact != exact.in_contact).sum()),
+        "area_mm2": embree.area_mm2, "force_n": embree.force_n,
+    }
+
+
+def run(quick: bool = False) -> pd.DataFrame:
+    """Run the benchmark, print its tables, return the per-pose table (trajectory rows appended).
+
+    Parameters
+    ----------
+    quick : bool
+        Fewer repeats, the phantom at 1 mm instead of 0.25 mm, trimesh on the Lenhart knee only
+        (a smoke run; the figures of the issue need ``quick=False``).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per case: the timings (ms), their ratios, the engines' agreement; then one row per
+        trajectory engine with ``frames``, ``seconds`` and ``frames_per_s``.
+    """
+    from pfdea import raycast
+    from pfdea.testing import lenhart_knee
+
+    pd.set_option("display.width", 250)
+    pd.set_option("display.max_columns", 30)
+    if not raycast.embree_available():
+        print("Embree (open3d.t.geometry.RaycastingScene) is not importable: nothing to benchmark")
+        return pd.DataFrame()
+    repeats = 20 if quick else 200
+    rows = []
+    knee = lenhart_knee()
+    if knee is None:
+        print("Lenhart knee: not found (pfdea.paths.knee_geometry_dir() is None); skipped")
+    else:
+        patella, femur, T = knee
+        rows.append(_pose_rows("Lenhart native", patella.transformed(T), femur, repeats, 1 if quick else 3))
+    edge = 1.0 if quick else 0.25
+    patella_ph, femur_ph = phantom_case(edge)
+    rows.append(_pose_rows(f"phantom {edge:g} mm, 30 deg", patella_ph, femur_ph, max(3, repeats // 10),
+                           0 if quick else 1))
+    table = pd.DataFrame(rows)
+    print("Time per pose (ms, median of repeats; floor = bare RaycastingScene.cast_rays of the same rays)")
+    shown = table.round(4)
+    shown["max|embree-exact| mm"] = table["max|embree-exact| mm"].map("{:.1e}".format)
+    print(shown.to_string(index=False))
+
+    traj_rows = []
+    if knee is not None:
+        patella, femur, _ = knee
+        poses, source = lenhart_trajectory(patella)
+        labels = np.where(patella.centers[:, 2] > np.median(patella.centers[:, 2]), "lateral", "medial")
+        for engine in ("embree", "exact"):
+            if engine == "exact" and quick:
+                continue
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ContactWarning)
+                solve_trajectory(patella, femur, Material(), poses[:3], labels=labels, engine=engine)  # warm-up
+                best = min((solve_trajectory(patella, femur, Material(), poses, labels=labels, engine=engine)
+                            for _ in range(1 if engine == "exact" or quick else 3)), key=lambda t: t.seconds)
+            traj_rows.append({"case": f"Lenhart trajectory ({source})", "engine": engine, "frames": best.n_frames,
+                              "seconds": best.seconds, "frames_per_s": best.frames_per_second,
+                              "frames in contact": int((best.frames.n_faces > 0).sum()),
+                              "peak force_n": float(best.frames.force_n.max())})
+        print()
+        print("Whole trajectory, solve_trajectory with per-frame and per-facet summaries (best of runs)")
+        print(pd.DataFrame(traj_rows).round(3).to_string(index=False))
+    return pd.concat([table, pd.DataFrame(traj_rows)], ignore_index=True)
+
+
+def main() -> None:
+    """``python -m pfdea.bench`` entry: the full benchmark."""
+    run(quick=False)
+
+
+if __name__ == "__main__":
+    main()
