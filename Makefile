@@ -28,12 +28,15 @@ phantom: setup
 report: phantom
 	$(VENV)/bin/pfdea report
 
+# Two processes (pytest-xdist); notebooks stay whole on one worker (--dist loadfile), cells in order.
+XDIST ?= -n 2
+
 test-unit: phantom
-	$(VENV)/bin/pytest tests -q
-	$(VENV)/bin/pytest --doctest-modules pfdea -q
+	$(VENV)/bin/pytest tests -q $(XDIST)
+	$(VENV)/bin/pytest --doctest-modules pfdea -q $(XDIST)
 
 test-notebooks: phantom
-	$(VENV)/bin/pytest $(NBVAL) notebooks -q
+	$(VENV)/bin/pytest $(NBVAL) notebooks -q $(XDIST) --dist loadfile
 
 test: test-unit test-notebooks
 

@@ -549,7 +549,8 @@ def _versions() -> dict:
 
 def local_cluster(workers: int | None = None, **kwargs):
     """A ``distributed.LocalCluster`` of worker *processes* (one thread each) listening on
-    127.0.0.1 only, without a dashboard. ``workers`` defaults to the number of cores.
+    127.0.0.1 only (scheduler, workers, and the HTTP/dashboard server on a free loopback port).
+    ``workers`` defaults to the number of cores.
 
     Examples
     --------
@@ -563,7 +564,7 @@ def local_cluster(workers: int | None = None, **kwargs):
     if n < 1:
         raise InputError(f"workers: {workers!r} must be at least 1 (0 runs without Dask)")
     options = dict(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                   dashboard_address=None, silence_logs=40)
+                   dashboard_address="127.0.0.1:0", silence_logs=40)
     options.update(kwargs)
     return LocalCluster(**options)
 

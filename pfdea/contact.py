@@ -105,6 +105,11 @@ class Cartilage:
         (exactly 0 on ``exposed`` faces).
     name : str
         Used in error messages.
+    min_area_mm2, min_faces : float, int, optional
+        Smallest area and face count accepted as a cartilage (default
+        :data:`pfdea.mesh.MIN_CARTILAGE_AREA_MM2`, :data:`pfdea.mesh.MIN_CARTILAGE_FACES`: a 10 x 10 mm
+        patch of 50 faces); 0 turns the check off (small analytic test surfaces). Duplicated faces
+        are always refused.
     exposed : (n_faces,) array_like of bool, optional
         Faces of bone exposed by a full-thickness lesion (thickness 0); see
         :func:`pfdea.lesions.contact_surface`.  Default: none.
@@ -125,13 +130,14 @@ class Cartilage:
     >>> import numpy as np, trimesh
     >>> from pfdea.contact import Cartilage
     >>> sheet = trimesh.creation.box(extents=(10, 10, 1))
-    >>> layer = Cartilage(sheet, np.full(len(sheet.faces), 2.0))
+    >>> layer = Cartilage(sheet, np.full(len(sheet.faces), 2.0), min_area_mm2=0, min_faces=0)
     >>> T = np.eye(4); T[:3, 3] = [0, 0, 5]
     >>> round(float(layer.transformed(T).centers[:, 2].mean() - layer.centers[:, 2].mean()), 9)
     5.0
     """
 
-    def __init__(self, surface, thickness, name: str = "cartilage", exposed=None):
+    def __init__(self, surface, thickness, name: str = "cartilage", exposed=None,
+                 min_area_mm2: float | None = None, min_faces: int | None = None):
         if not isinstance(surface, trimesh.Trimesh):
             raise InputError(f"{name}: surface must be a trimesh.Trimesh, got {type(surface).__name__}")
         vertices = np.asarray(surface.vertices, dtype=np.float64)
@@ -167,6 +173,11 @@ class Cartilage:
         if bad.any():
             raise InputError(f"{name}: {int(bad.sum())} faces have zero area (no normal); clean the mesh first "
                              f"(pfdea.mesh.load removes them)")
+        from pfdea.mesh import MIN_CARTILAGE_AREA_MM2, MIN_CARTILAGE_FACES, check_cartilage_size
+
+        check_cartilage_size(surface, name,
+                             MIN_CARTILAGE_AREA_MM2 if min_area_mm2 is None else min_area_mm2,
+                             MIN_CARTILAGE_FACES if min_faces is None else min_faces)
         thickness = thickness.copy()
         thickness.setflags(write=False)
         exposed = exposed.copy()
@@ -210,7 +221,7 @@ class Cartilage:
         >>> import numpy as np, trimesh
         >>> from pfdea.contact import Cartilage
         >>> s = trimesh.creation.icosphere(subdivisions=1)
-        >>> c = Cartilage(s, np.ones(len(s.faces)))
+        >>> c = Cartilage(s, np.ones(len(s.faces)), min_area_mm2=0, min_faces=0)
         >>> R = np.diag([-1.0, -1.0, 1.0, 1.0])   # 180 degrees about z
         >>> bool(np.allclose(c.transformed(R).normals, -c.normals * [1, 1, -1]))
         True
@@ -280,7 +291,7 @@ class Cartilage:
         --------
         >>> import numpy as np, trimesh
         >>> from pfdea.contact import Cartilage
-        >>> c = Cartilage(trimesh.creation.box(), np.ones(12))
+        >>> c = Cartilage(trimesh.creation.box(), np.ones(12), min_area_mm2=0, min_faces=0)
         >>> c.ray_index("exact") is c.transformed(np.eye(4)).ray_index("exact")
         True
         """
@@ -937,7 +948,7 @@ def solve(patella: Cartilage, femur: Cartilage, material: Material, method: str 
     >>> square = np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
     >>> femur = trimesh.Trimesh(10 * square, [[0, 1, 2], [0, 2, 3]])               # z = 0, normal +z
     >>> patella = trimesh.Trimesh(5 * square - [0, 0, 0.5], [[0, 2, 1], [0, 3, 2]])  # 0.5 mm below, normal -z
-    >>> res = solve(Cartilage(patella, [2.0, 2.0]), Cartilage(femur, [2.0, 2.0]), Material())
+    >>> res = solve(Cartilage(patella, [2.0, 2.0], min_area_mm2=0, min_faces=0), Cartilage(femur, [2.0, 2.0], min_area_mm2=0, min_faces=0), Material())
     >>> res.depth.tolist(), res.stress.round(4).tolist(), res.area_mm2, round(res.force_n, 3)
     ([0.5, 0.5], [0.3191, 0.3191], 100.0, 31.91)
     """
@@ -1219,8 +1230,8 @@ def solve_trajectory(patella: Cartilage, femur: Cartilage, material: Material, T
     >>> import numpy as np, trimesh
     >>> from pfdea.contact import Cartilage, Material, solve_trajectory
     >>> square = np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
-    >>> femur = Cartilage(trimesh.Trimesh(10 * square, [[0, 1, 2], [0, 2, 3]]), [2.0, 2.0])
-    >>> patella = Cartilage(trimesh.Trimesh(5 * square, [[0, 2, 1], [0, 3, 2]]), [2.0, 2.0])
+    >>> femur = Cartilage(trimesh.Trimesh(10 * square, [[0, 1, 2], [0, 2, 3]]), [2.0, 2.0], min_area_mm2=0, min_faces=0)
+    >>> patella = Cartilage(trimesh.Trimesh(5 * square, [[0, 2, 1], [0, 3, 2]]), [2.0, 2.0], min_area_mm2=0, min_faces=0)
     >>> T = np.tile(np.eye(4), (3, 1, 1)); T[:, 2, 3] = [0.5, -0.5, -1.0]   # apart, 0.5 and 1 mm deep
     >>> traj = solve_trajectory(patella, femur, Material(), T)
     >>> traj.frames[["frame", "area_mm2", "force_n"]].round(2).values.tolist()

@@ -236,7 +236,7 @@ class LesionMap:
     @property
     def n_lesions(self) -> int:
         """Number of lesions."""
-        return int(len(self.lesions))
+        return len(self.lesions)
 
     @property
     def lesion_area_mm2(self) -> float:
@@ -454,7 +454,7 @@ def find_lesions(articular, bone, thickness, facets=None, thin_fraction: float =
         main = max(by, key=by.get)
         facet_region = float(b_areas[art_region & (b_lab == main)].sum())
         c = (b_areas[members, None] * b_centres[members]).sum(axis=0) / area
-        lesion_rows.append({"lesion": k, "n_faces": int(len(members)), "area_mm2": area, "facet": main,
+        lesion_rows.append({"lesion": k, "n_faces": len(members), "area_mm2": area, "facet": main,
                             "area_in_facet_mm2": by[main], "fraction_of_facet": by[main] / facet_region,
                             "centroid_x": c[0], "centroid_y": c[1], "centroid_z": c[2],
                             "touches_bone_hole": bool(on_free[members].any())})
@@ -469,7 +469,7 @@ def find_lesions(articular, bone, thickness, facets=None, thin_fraction: float =
         lesion_area = float(b_areas[(lesion > 0) & sel_b].sum())
         cart_area = float(a_areas[sel_a].sum())
         thin_area = float(a_areas[thin & sel_a].sum())
-        n_les = int(len(np.unique(lesion[(lesion > 0) & sel_b])))
+        n_les = len(np.unique(lesion[(lesion > 0) & sel_b]))
         rows.append({"facet": name, "region_area_mm2": region_area, "cartilage_area_mm2": cart_area,
                      "lesion_area_mm2": lesion_area,
                      "lesion_fraction": lesion_area / region_area if region_area > 0 else 0.0,

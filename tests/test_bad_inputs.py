@@ -202,6 +202,16 @@ def mesh_three_face_cartilage(tmp_path):
     mesh.check_cartilage_size(tiny, "patella")
 
 
+@case(r"patella: 3 faces and 0\.6 mm\^2 is too small for a knee cartilage", r"min_area_mm2=0",
+      note="before: contact.solve gave a 0.6 mm^2 contact without comment")
+def contact_three_face_cartilage(tmp_path):
+    from pfdea.contact import Cartilage
+
+    tiny = trimesh.Trimesh([[0, 0, 0], [1, 0, 0], [0, 0.4, 0], [1, 0.4, 0], [0.5, 0.8, 0]],
+                           [[0, 1, 2], [1, 3, 2], [2, 3, 4]], process=False)
+    Cartilage(tiny, [2.0, 2.0, 2.0], name="patella")
+
+
 @case(r"mesh: mesh has no faces")
 def mesh_without_faces(tmp_path):
     mesh.check_mesh(trimesh.Trimesh(), "mesh")

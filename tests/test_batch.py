@@ -195,3 +195,26 @@ def test_bad_arguments_are_input_errors(cohort, tmp_path):
         batch.run_batch(cohort, tmp_path, ids=["s99"], workers=0)
     with pytest.raises(InputError, match="must be at least 1"):
         batch.local_cluster(-1)
+
+
+def test_cohort_size_is_deterministic_per_subject(tmp_path):
+    import hashlib
+
+    from pfdea.errors import InputError
+    from pfdea.synth.cohort import cohort_table, subjects_table, write_cohort
+
+    pd.testing.assert_frame_equal(cohort_table(0), subjects_table(0))           # default: the 11
+    small, big = cohort_table(0, 20), cohort_table(0, 60)
+    pd.testing.assert_frame_equal(small, big.loc[small.index])                 # same rows, any size
+    assert big.id.is_unique and set(big.group) == {"control", "oa"} and len(big) == 60
+    assert cohort_table(0, 4).group.value_counts().to_dict() == {"control": 2, "oa": 2}
+    with pytest.raises(InputError, match="n_subjects"):
+        cohort_table(0, 3)
+
+    def digest(folder):
+        return {str(p.relative_to(folder)): hashlib.sha256(p.read_bytes()).hexdigest()
+                for p in sorted(folder.rglob("*")) if p.is_file()}
+
+    a = write_cohort(tmp_path / "a", ids=["p0013"], n_subjects=13)
+    b = write_cohort(tmp_path / "b", ids=["p0013"], n_subjects=2000)
+    assert digest(a / "p0013") == digest(b / "p0013")

@@ -231,7 +231,7 @@ def test_cartilage_rejects_bad_input(surface, thickness, match):
 ])
 def test_transformed_rejects_non_rigid(T, match):
     with pytest.raises(InputError, match=match):
-        Cartilage(_sheet(), [1.0, 1.0]).transformed(T)
+        Cartilage(_sheet(), [1.0, 1.0], min_area_mm2=0, min_faces=0).transformed(T)
 
 
 @pytest.mark.parametrize("kwargs, match", [
@@ -249,7 +249,7 @@ def test_material_rejects_bad_input(kwargs, match):
     ({"patella": "x"}, "patella"), ({"femur": None}, "femur"), ({"material": 1.0}, "material"),
 ])
 def test_solve_rejects_bad_input(change, match):
-    c = Cartilage(_sheet(), [1.0, 1.0])
+    c = Cartilage(_sheet(), [1.0, 1.0], min_area_mm2=0, min_faces=0)
     kwargs = {"patella": c, "femur": c, "material": Material(), **change}
     with pytest.raises(InputError, match=match):
         solve(**kwargs)

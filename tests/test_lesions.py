@@ -13,7 +13,14 @@ from scipy.spatial import Delaunay
 
 from pfdea.contact import BoneLayer, Cartilage, Material, solve, stiffened_stress
 from pfdea.errors import InputError
-from pfdea.lesions import TOTAL, LesionMap, contact_surface, exposed_load, find_lesions, lesion_table
+from pfdea.lesions import (
+    TOTAL,
+    LesionMap,
+    contact_surface,
+    exposed_load,
+    find_lesions,
+    lesion_table,
+)
 from pfdea.raycast import embree_available
 
 K = Material().K          # cartilage aggregate modulus, E = 1, nu = 0.42
@@ -233,7 +240,9 @@ def test_thinning_per_facet():
 def test_phantom_patella_and_femur_lesions(phantom_raw_2mm):
     """Segmentation-style phantom meshes (2 mm): a cylinder drilled through the articular surface is
     one lesion on the right facet, about the drilled area; the intact cartilage has none."""
-    from pfdea import facets as pf, mesh as pm, thickness as pt
+    from pfdea import facets as pf
+    from pfdea import mesh as pm
+    from pfdea import thickness as pt
 
     folder = phantom_raw_2mm / "specimens" / "specimen_1"
     meshes = {k: pm.load(folder / f"{k}.stl") for k in ("patella_bone", "patella_cartilage", "femur_bone",
@@ -341,11 +350,11 @@ def test_cartilage_exposed_faces():
         Cartilage(sheet, np.full(n, 2.0), exposed=exposed)
     with pytest.raises(InputError, match="exposed"):
         Cartilage(sheet, np.where(exposed, 0.0, 2.0), exposed=exposed.astype(int))
-    c = Cartilage(sheet, np.where(exposed, 0.0, 2.0), exposed=exposed)
+    c = Cartilage(sheet, np.where(exposed, 0.0, 2.0), exposed=exposed, min_area_mm2=0, min_faces=0)
     T = np.eye(4)
     T[:3, 3] = [1.0, 2.0, 3.0]
     np.testing.assert_array_equal(c.transformed(T).exposed, exposed)
-    assert not Cartilage(sheet, np.full(n, 2.0)).exposed.any()
+    assert not Cartilage(sheet, np.full(n, 2.0), min_area_mm2=0, min_faces=0).exposed.any()
 
 
 # ------------------------------------------------------------------------------------------------
@@ -533,7 +542,7 @@ def test_trajectory_on_lesion_surfaces_matches_solve(patella_plate):
     art = plate(0.0, +1, 20.0, rings=[(0.0, HOLE)], angle_deg=7.0, offset=(0.1, 0.05))
     femur = contact_surface(art, bone_plate(-2.0, +1), np.full(len(art.faces), 2.0)).cartilage
     T = np.tile(np.eye(4), (3, 1, 1))
-    T[:, 2, 3] = [-1.0, -3.0, -4.3]      # cartilage 1 mm deep; bone on cartilage; bone on bone
+    T[:, 2, 3] = [-1.0, -3.0, -4.3]      # cartilage 1 and 3 mm deep (h = 4); then bone on bone, 0.3 mm
     for material in (Material(), Material(bone=BoneLayer())):
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")

@@ -34,8 +34,8 @@ def _flat_pair(z_gap=0.5, n=8):
     pat = trimesh.Trimesh(verts, faces, process=False)
     sq = np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
     fem = trimesh.Trimesh(20 * sq, [[0, 1, 2], [0, 2, 3]], process=False)
-    patella = Cartilage(pat, np.full(len(faces), 2.0))
-    femur = Cartilage(fem, [2.0, 2.0])
+    patella = Cartilage(pat, np.full(len(faces), 2.0), min_area_mm2=0, min_faces=0)
+    femur = Cartilage(fem, [2.0, 2.0], min_area_mm2=0, min_faces=0)
     return patella, femur
 
 
