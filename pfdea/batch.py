@@ -65,6 +65,7 @@ import platform
 import re
 import sys
 import uuid
+import warnings
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -74,7 +75,7 @@ import pandas as pd
 
 from pfdea.errors import InputError
 
-__all__ = ["DEFAULTS", "MC_DEFAULTS", "FACETS", "FACET_METRICS", "FRAME_COLUMNS", "PROVENANCE",
+__all__ = ["BatchWarning", "DEFAULTS", "MC_DEFAULTS", "FACETS", "FACET_METRICS", "FRAME_COLUMNS", "PROVENANCE",
            "MONTECARLO", "BatchResult", "TrialTask", "plan_trials", "prepared_subject",
            "register_subject", "trial_frames", "run_trial", "run_mc_chunk", "run_batch", "read_frames",
            "read_montecarlo", "frames_to_facets", "local_cluster"]
@@ -88,9 +89,11 @@ MC_DEFAULTS = {"n_draws": 0, "seed": 0, "chunk": 25, "specimen": "specimen_1",
 #: Facet rows of :func:`pfdea.facets.summarize`, as column prefixes of the frame table.
 FACETS = ("lateral", "medial", "total")
 #: Per-facet columns (``<facet>_<metric>``); ``cop_*`` is the centre of pressure (mm) in the
-#: patellar facet frame (``JointModel.patella.frame``; 0 without load).
+#: patellar facet frame (``JointModel.patella.frame``; 0 without load); ``n_beyond_search`` counts the
+#: faces whose spring lies beyond the search depth (missing from area and force: anything but 0
+#: means those numbers are too low, and the task's warnings say so, see :class:`BatchWarning`).
 FACET_METRICS = ("area_mm2", "force_n", "mean_mpa", "peak_mpa", "n_faces", "n_over_thickness",
-                 "cop_x", "cop_y", "cop_z")
+                 "n_beyond_search", "cop_x", "cop_y", "cop_z")
 _ID_COLUMNS = ["subject_id", "group", "side", "trial", "frame", "time_pct"]
 _KINEMATICS = ["flexion_deg", "tilt_deg", "spin_deg", "shift_mm"]
 _REGISTRATION = ["femur_icp_mean_error_mm", "patella_icp_mean_error_mm"]
@@ -106,6 +109,11 @@ _SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _CACHE_SIZE = 4
 _cache: OrderedDict[tuple, object] = OrderedDict()
 _cache_stats = {"loads": 0, "hits": 0}
+
+
+class BatchWarning(UserWarning):
+    """Issued on the client when computed (subject, trial) results carried warnings on the worker
+    (e.g. :class:`pfdea.contact.ContactWarning`); the messages are in :attr:`BatchResult.warnings`."""
 
 
 # ------------------------------------------------------------------------------------- hashing
@@ -149,8 +157,8 @@ class TrialTask:
 
     ``subject_digest`` hashes every file :func:`pfdea.aims.gait.load_subject` reads (the cache key
     of :func:`prepared_subject`); ``digest`` hashes the files this trial's numbers depend on (MR and
-    CT meshes, landmarks, events, this trial's DSX file), the subject's group and side, and the
-    parameters: a partition whose stored digest equals it is up to date.
+    CT meshes, landmarks, events, this trial's DSX file), the subject's group and side, the
+    parameters and the table's columns: a partition whose stored digest equals it is up to date.
     """
 
     subject_id: str
@@ -182,7 +190,7 @@ def _trial_names(folder: Path) -> list[str]:
     try:
         names = list(read_events(folder / "dsx" / "events.json"))
     except InputError:
-        names = [p.stem for p in (folder / "dsx").glob("trial_*.csv")] or ["trial_?"]
+        names = [p.stem for p in (folder / "dsx").glob("trial_*.csv")] or ["trials"]   # fails alone
     return sorted(names, key=lambda n: (trial_number(n) is None, trial_number(n) or 0, n))
 
 
@@ -218,7 +226,7 @@ def plan_trials(raw_dir, params=None, ids=None) -> tuple[list[TrialTask], dict, 
         subjects = subjects[subjects.id.isin(list(ids))]
     inputs = {"subjects.csv": _sha256(cohort / "subjects.csv")}
     tasks = []
-    p_digest = _digest(parameters)
+    p_digest = _digest({"parameters": parameters, "columns": FRAME_COLUMNS})   # a new table layout recomputes
     for row in subjects.itertuples(index=False):
         if not _SAFE.match(str(row.id)):
             raise InputError(f"{cohort / 'subjects.csv'}: subject id {row.id!r} cannot name a file "
@@ -280,18 +288,21 @@ def _reason(err: BaseException) -> str:
 def register_subject(task: TrialTask, parameters: dict) -> dict:
     """Worker task: load (cached) and MR-to-CT shape matching of one subject.
 
-    Returns ``{"ok": True, "T_ct_mr": {body: (4, 4) list}, "mean_error_mm": {body: float}}`` or
-    ``{"ok": False, "reason": str}`` (the reading or registration error).
+    Returns ``{"ok": True, "T_ct_mr": {body: (4, 4) list}, "mean_error_mm": {body: float},
+    "warnings": [str]}`` or ``{"ok": False, "reason": str}`` (the reading or registration error).
     """
     from pfdea.aims.gait import match_subject
 
     try:
-        s = prepared_subject(task.cohort_dir, task.subject_id, task.group, task.side, task.subject_digest)
-        regs = match_subject(s, **parameters["icp"])
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            s = prepared_subject(task.cohort_dir, task.subject_id, task.group, task.side, task.subject_digest)
+            regs = match_subject(s, **parameters["icp"])
     except Exception as err:  # noqa: BLE001 - any failure of one subject is reported, not raised
         return {"ok": False, "reason": _reason(err)}
     return {"ok": True, "T_ct_mr": {b: np.asarray(r.transform).tolist() for b, r in regs.items()},
-            "mean_error_mm": {b: float(r.mean_error_mm) for b, r in regs.items()}}
+            "mean_error_mm": {b: float(r.mean_error_mm) for b, r in regs.items()},
+            "warnings": sorted({f"{w.category.__name__}: {w.message}" for w in caught})}
 
 
 def trial_frames(subject, registration: dict, trial: str, parameters: dict) -> pd.DataFrame:
@@ -349,7 +360,7 @@ def trial_frames(subject, registration: dict, trial: str, parameters: dict) -> p
             row[f"{b}_icp_mean_error_mm"] = float(registration["mean_error_mm"][b])
         rows.append(row)
     out = pd.DataFrame(rows, columns=FRAME_COLUMNS)
-    ints = [c for c in out.columns if c.endswith(("_n_faces", "_n_over_thickness"))] + ["frame"]
+    ints = [c for c in out.columns if c.endswith(("_n_faces", "_n_over_thickness", "_n_beyond_search"))] + ["frame"]
     return out.astype({c: "int64" for c in ints})
 
 
@@ -385,19 +396,25 @@ def _partition_meta(path: Path) -> dict | None:
 def run_trial(task: TrialTask, registration: dict, parameters: dict, out_dir: str) -> dict:
     """Worker task: the frame table of one (subject, trial), written as its partition.
 
-    Returns ``{"ok": True, "name", "rows"}`` or ``{"ok": False, "reason"}``; never raises for a
-    bad input, so that one subject's failure reaches the client as a report.
+    Returns ``{"ok": True, "name", "rows", "warnings"}`` (the distinct warning messages the
+    computation issued, e.g. contact springs beyond the search depth) or ``{"ok": False,
+    "reason"}``; never raises for a bad input, so that one subject's failure reaches the client as
+    a report.
     """
     if not registration.get("ok"):
         return {"ok": False, "reason": registration.get("reason", "registration failed")}
     try:
-        s = prepared_subject(task.cohort_dir, task.subject_id, task.group, task.side, task.subject_digest)
-        df = trial_frames(s, registration, task.trial, parameters)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            s = prepared_subject(task.cohort_dir, task.subject_id, task.group, task.side, task.subject_digest)
+            df = trial_frames(s, registration, task.trial, parameters)
         _write_partition(df, Path(out_dir) / task.name,
                          {"subject_id": task.subject_id, "trial": task.trial, "digest": task.digest})
     except Exception as err:  # noqa: BLE001 - reported per task by the client
         return {"ok": False, "reason": _reason(err)}
-    return {"ok": True, "name": task.name, "rows": int(len(df))}
+    messages = sorted(set(registration.get("warnings", []))
+                      | {f"{w.category.__name__}: {w.message}" for w in caught})
+    return {"ok": True, "name": task.name, "rows": len(df), "warnings": messages}
 
 
 # ---------------------------------------------------------------------------- Monte Carlo
@@ -498,7 +515,7 @@ def run_mc_chunk(task: _McTask, out_dir: str) -> dict:
         _write_partition(df, Path(out_dir) / MONTECARLO / task.name, {"digest": task.digest})
     except Exception as err:  # noqa: BLE001 - reported per task by the client
         return {"ok": False, "reason": _reason(err)}
-    return {"ok": True, "name": f"{MONTECARLO}/{task.name}", "rows": int(len(df))}
+    return {"ok": True, "name": f"{MONTECARLO}/{task.name}", "rows": len(df)}
 
 
 # ------------------------------------------------------------------------------------ client
@@ -517,6 +534,10 @@ class BatchResult:
         ``subject_id``, ``trial`` (or the Monte Carlo chunk) and ``reason`` of each failed task.
     removed : list of str
         Partitions deleted because their subject or trial left the cohort, or their recomputation failed.
+    warnings : list of dict
+        ``subject_id``, ``trial``, ``partition`` and ``warnings`` (messages) of each computed task
+        whose computation warned (its rows are written; the ``*_n_beyond_search`` columns flag
+        the affected frames).
     wall_s : float
     """
 
@@ -525,6 +546,7 @@ class BatchResult:
     skipped: list = field(default_factory=list)
     failed: list = field(default_factory=list)
     removed: list = field(default_factory=list)
+    warnings: list = field(default_factory=list)
     wall_s: float = 0.0
 
     @property
@@ -563,8 +585,8 @@ def local_cluster(workers: int | None = None, **kwargs):
     n = (os.cpu_count() or 1) if workers is None else int(workers)
     if n < 1:
         raise InputError(f"workers: {workers!r} must be at least 1 (0 runs without Dask)")
-    options = dict(n_workers=n, threads_per_worker=1, processes=True, host="127.0.0.1",
-                   dashboard_address="127.0.0.1:0", silence_logs=40)
+    options = {"n_workers": n, "threads_per_worker": 1, "processes": True, "host": "127.0.0.1",
+               "dashboard_address": "127.0.0.1:0", "silence_logs": 40}
     options.update(kwargs)
     return LocalCluster(**options)
 
@@ -651,6 +673,8 @@ def run_batch(raw_dir, out_dir, params=None, *, workers: int | None = None, sche
     for label, r in reports:
         if r.get("ok"):
             result.computed.append(r["name"])
+            if r.get("warnings"):
+                result.warnings.append({**label, "warnings": r["warnings"]})
         else:
             result.failed.append({**label, "reason": r.get("reason", "unknown error")})
             stale = out / label["partition"]
@@ -658,7 +682,13 @@ def run_batch(raw_dir, out_dir, params=None, *, workers: int | None = None, sche
                 stale.unlink()
                 result.removed.append(label["partition"])
     result.failed.sort(key=lambda f: f["partition"])
+    result.warnings.sort(key=lambda f: f["partition"])
     result.computed.sort()
+    if result.warnings:
+        warnings.warn(f"pfdea batch: {len(result.warnings)} computed (subject, trial) results carry warnings "
+                      f"(first: {result.warnings[0]['subject_id']}, {result.warnings[0]['trial']}: "
+                      f"{result.warnings[0]['warnings'][0]}); see BatchResult.warnings and the "
+                      "*_n_beyond_search / *_n_over_thickness columns", BatchWarning, stacklevel=2)
 
     partitions = {}
     for t in tasks:
@@ -812,7 +842,7 @@ def frames_to_facets(frames: pd.DataFrame) -> pd.DataFrame:
         raise InputError(f"frames_to_facets: columns {missing} missing (use read_frames)")
     parts = []
     keys = ["subject_id", "group", "side", "trial", "time_pct", "frame"]
-    metrics = ["area_mm2", "mean_mpa", "peak_mpa", "force_n", "n_faces", "n_over_thickness"]
+    metrics = ["area_mm2", "mean_mpa", "peak_mpa", "force_n", "n_faces", "n_over_thickness", "n_beyond_search"]
     for k, f in enumerate(FACETS):
         p = frames[keys].copy()
         p["facet"] = f
@@ -828,7 +858,11 @@ def frames_to_facets(frames: pd.DataFrame) -> pd.DataFrame:
 
 
 def report_failures(result: BatchResult, stream=None) -> None:
-    """Print one line per failed task (subject, trial, reason) to ``stream`` (stderr)."""
+    """Print one line per task that warned and per failed task (subject, trial, reason) to
+    ``stream`` (stderr)."""
     stream = sys.stderr if stream is None else stream
+    for w in result.warnings:
+        for message in w["warnings"]:
+            print(f"pfdea batch: WARNING subject {w['subject_id']}, {w['trial']}: {message}", file=stream)
     for f in result.failed:
         print(f"pfdea batch: FAILED subject {f['subject_id']}, {f['trial']}: {f['reason']}", file=stream)

@@ -182,7 +182,7 @@ def summarize(result, labels, frame=None) -> pd.DataFrame:
     >>> square = np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
     >>> femur = trimesh.Trimesh(10 * square, [[0, 1, 2], [0, 2, 3]])
     >>> patella = trimesh.Trimesh(5 * square - [0, 0, 0.5], [[0, 2, 1], [0, 3, 2]])
-    >>> res = solve(Cartilage(patella, [2.0, 2.0]), Cartilage(femur, [2.0, 2.0]), Material())
+    >>> res = solve(Cartilage(patella, [2.0, 2.0], min_area_mm2=0, min_faces=0), Cartilage(femur, [2.0, 2.0], min_area_mm2=0, min_faces=0), Material())
     >>> summarize(res, ["medial", "lateral"])[["facet", "area_mm2", "force_n", "n_faces"]].round(2)
          facet  area_mm2  force_n  n_faces
     0  lateral      50.0    15.96        1

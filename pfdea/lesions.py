@@ -641,8 +641,8 @@ def exposed_load(result: ContactResult, patella, femur, labels=None) -> pd.DataF
     >>> from pfdea.lesions import exposed_load
     >>> sq = np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
     >>> femur = Cartilage(trimesh.Trimesh(10 * sq, [[0, 1, 2], [0, 2, 3]]), [0.0, 2.0],
-    ...                   exposed=np.array([True, False]))                      # one face is bare bone
-    >>> patella = Cartilage(trimesh.Trimesh(5 * sq - [0, 0, 0.5], [[0, 2, 1], [0, 3, 2]]), [2.0, 2.0])
+    ...                   exposed=np.array([True, False]), min_area_mm2=0, min_faces=0)   # one face is bare bone
+    >>> patella = Cartilage(trimesh.Trimesh(5 * sq - [0, 0, 0.5], [[0, 2, 1], [0, 3, 2]]), [2.0, 2.0], min_area_mm2=0, min_faces=0)
     >>> res = solve(patella, femur, Material())
     >>> exposed_load(res, patella, femur)[["facet", "force_n", "femur_bone_force_n"]].round(2).values.tolist()
     [['total', 47.87, 31.91]]

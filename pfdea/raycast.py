@@ -207,9 +207,39 @@ def first_hits(index: RayIndex, origins, directions, max_t, facing_normals=None)
 # ------------------------------------------------------------------------------------------------
 # Intel Embree (Open3D RaycastingScene)
 @functools.lru_cache(maxsize=1)
+def import_open3d():
+    """Import Open3D without its banner ("Jupyter environment detected. Enabling Open3D
+    WebVisualizer." and the WebRTC INFO lines, printed from Python and C++ when a notebook imports
+    it): stdout, Python's and the process's file descriptor 1, goes to /dev/null for the import only.
+    Returns the ``open3d`` module; ImportError as ``import open3d`` raises it."""
+    import contextlib
+    import io
+    import os
+    import sys
+
+    saved = None
+    try:
+        sys.stdout.flush()
+        saved = os.dup(1)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 1)
+        os.close(devnull)
+    except (OSError, ValueError, AttributeError):   # no real fd 1 (embedded interpreters)
+        saved = None
+    try:
+        with contextlib.redirect_stdout(io.StringIO()):
+            import open3d
+    finally:
+        if saved is not None:
+            os.dup2(saved, 1)
+            os.close(saved)
+    return open3d
+
+
 def _open3d():
     """``(open3d.core, open3d.t.geometry)`` or ``None`` when Open3D's raycasting does not import."""
     try:
+        import_open3d()
         import open3d.core as o3c
         import open3d.t.geometry as o3g
         o3g.RaycastingScene  # noqa: B018 - older builds lack it

@@ -166,8 +166,10 @@ def surface_distances(points, fixed) -> np.ndarray:
 
 
 def _open3d():
+    from pfdea.raycast import import_open3d
+
     try:
-        import open3d as o3d
+        o3d = import_open3d()
     except ImportError as err:  # pragma: no cover - depends on the system
         raise ImportError(f"pfdea.registration.icp needs open3d, which failed to import ({err}); "
                           "on Debian/Ubuntu run `make setup` or `apt-get install libusb-1.0-0 "

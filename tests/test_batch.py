@@ -7,6 +7,7 @@ import shutil
 import signal
 import threading
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -157,16 +158,19 @@ def test_corrupted_subject_fails_alone(cohort, tmp_path, capsys):
     shutil.copytree(cohort, raw / "cohort")
     bad = raw / "cohort" / "s06" / "dsx" / "trial_1.csv"
     bad.write_text(bad.read_text().replace(",patella,", ",tibia,", 1))
+    shutil.rmtree(raw / "cohort" / "s07")                                # and one subject folder lost
     out = tmp_path / "out"
     rc = main(["batch", "--raw", str(raw), "--out", str(out), "--workers", "0", "--no-progress",
                "--percents", "50"])
     err = capsys.readouterr().err
     assert rc == 1
     prov = json.loads((out / batch.PROVENANCE).read_text())
-    assert [(f["subject_id"], f["trial"]) for f in prov["failures"]] == [("s06", f"trial_{k}") for k in (1, 2, 3)]
-    assert all("trial_1.csv" in f["reason"] and "unknown bodies" in f["reason"] for f in prov["failures"])
+    failures = {(f["subject_id"], f["trial"]): f["reason"] for f in prov["failures"]}
+    assert sorted(failures) == [("s06", f"trial_{k}") for k in (1, 2, 3)] + [("s07", "trials")]
+    assert all("trial_1.csv" in r and "unknown bodies" in r for k, r in failures.items() if k[0] == "s06")
+    assert "s07: subject folder not found" in failures[("s07", "trials")]
     assert "FAILED subject s06, trial_2:" in err and "unknown bodies ['tibia']" in err
-    assert sorted(p.name.split("__")[0] for p in out.glob("*.parquet")) == ["s03"] * 3 + ["s04"] * 3 + ["s07"] * 3
+    assert sorted(p.name.split("__")[0] for p in out.glob("*.parquet")) == ["s03"] * 3 + ["s04"] * 3
 
 
 def test_monte_carlo_tasks_equal_sensitivity(tmp_path):
@@ -218,3 +222,21 @@ def test_cohort_size_is_deterministic_per_subject(tmp_path):
     a = write_cohort(tmp_path / "a", ids=["p0013"], n_subjects=13)
     b = write_cohort(tmp_path / "b", ids=["p0013"], n_subjects=2000)
     assert digest(a / "p0013") == digest(b / "p0013")
+
+
+def test_warnings_on_the_worker_reach_the_client(cohort, tmp_path, monkeypatch):
+    from pfdea.contact import ContactWarning
+
+    original = batch.trial_frames
+
+    def warning_frames(subject, registration, trial, parameters):
+        if trial == "trial_2":
+            warnings.warn("3 patellar faces have their spring deeper than max_depth_mm", ContactWarning)
+        return original(subject, registration, trial, parameters)
+
+    monkeypatch.setattr(batch, "trial_frames", warning_frames)
+    with pytest.warns(batch.BatchWarning, match="s04, trial_2: ContactWarning: 3 patellar faces"):
+        res = batch.run_batch(cohort, tmp_path, {"percents": [50]}, ids=["s04"], workers=0, progress=False)
+    assert res.ok and len(res.computed) == 3
+    assert [(w["subject_id"], w["trial"]) for w in res.warnings] == [("s04", "trial_2")]
+    assert (batch.read_frames(tmp_path).total_n_beyond_search >= 0).all()

@@ -8,6 +8,7 @@ module                        reproduces                                        
 :mod:`pfdea.aims.gait`           Aim 3: the gait cohort (ch. 5, App. D)              04
 :mod:`pfdea.aims.sensitivity`    Appendix C and kinematic uncertainty                05
 :mod:`pfdea.aims.seating`        load-driven Aim 2 and Appendix C (beyond the seed)  07
+:mod:`pfdea.aims.lesions`        lesion-aware contact in the OA knees (beyond)       04
 :mod:`pfdea.aims.study`          orchestration (``pfdea run``)                       all
 ============================  ==================================================  ========
 

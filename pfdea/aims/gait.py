@@ -901,7 +901,7 @@ def build(raw_dir=RAW, params=None) -> StudyTables:
     Examples
     --------
     >>> from pfdea.synth.example import example_cohort_dir
-    >>> st = build(example_cohort_dir().parent, {"percents": [50]})
+    >>> st = build(example_cohort_dir().parent, {"percents": [0, 100]})
     >>> sorted(st)[:2]
     ['04_anova', '04_clinical']
     """

@@ -1,31 +1,36 @@
 """Beyond the dissertation: Aim 3 with lesion-aware contact (issue 15, item 4).
 
 The seed's DEA needs cartilage on both sides of a spring, so it cannot load bone that a
-full-thickness lesion leaves bare (seed 5.4).  This study runs Aim 3's loading response twice on
-the same subjects, registrations and poses (the per-subject steps of :mod:`pfdea.aims.gait`):
+full-thickness lesion leaves bare (seed 5.4).  This study runs Aim 3's loading response three
+ways on the same subjects, registrations and poses (the per-subject steps of :mod:`pfdea.aims.gait`):
 
 ``cartilage_only``
     the seed's model, exactly :func:`pfdea.aims.gait.subject_contact`: no springs where a lesion
     removed the cartilage;
-``lesion_aware``
+``exposed_bone``
     each body's contact surface is its articular surface plus the bone exposed by its lesions
     (:func:`pfdea.lesions.contact_surface`); a spring from bare bone to cartilage has ``h`` = the
-    opposing thickness, and beyond full compression (and bone on bone) the stiff bone layer of
-    :func:`pfdea.contact.stiffened_stress` takes over (``Material(bone=BoneLayer(...))``, its
-    modulus and thickness in the parameters).
+    opposing thickness; the seed's cartilage law everywhere (bone on bone, ``h = 0``, would carry
+    nothing and be warned about).  It isolates what loading the bare bone changes;
+``lesion_aware``
+    the same surfaces, and beyond full compression (``d > h``, and bone on bone) the stiff bone
+    layer of :func:`pfdea.contact.stiffened_stress` takes over (``Material(bone=BoneLayer(...))``,
+    its modulus and thickness in the parameters).  The layer acts on every over-compressed spring,
+    on intact thin cartilage too.
 
 Both use chapter 5's linear material (:data:`pfdea.aims.gait.CHAPTER5_MATERIAL`).  Tables
 (``04_lesion_*``): lesions per subject, body and facet as :func:`pfdea.lesions.find_lesions`
 measures them (and, for a phantom cohort, beside the sizes ``phantom.json`` states); the facet
-stress of both models; the Table 5.4 group comparison (group means, Cohen's d without and with n)
-both ways and their change; the mixed ANOVA both ways; and the load the exposed bone carries.
+stress of every model; the Table 5.4 group comparison (group means, Cohen's d without and with n)
+of every model and the changes from the cartilage-only one; the mixed ANOVA of every model; and the
+load the exposed bone carries.
 
 Examples
 --------
 >>> from pfdea.synth.example import example_cohort_dir
 >>> st = build(example_cohort_dir().parent, {"percents": [50]})
 >>> sorted(st)[:3]
-['04_lesion_anova', '04_lesion_areas', '04_lesion_comparison']
+['04_lesion_anova', '04_lesion_area_check', '04_lesion_areas']
 """
 from __future__ import annotations
 
@@ -36,18 +41,23 @@ import numpy as np
 import pandas as pd
 
 from pfdea.aims import gait as _gait
-from pfdea.aims.tables import StudyTables, as_dataframes, collect_warnings, merge_parameters
+from pfdea.aims.tables import (
+    StudyTables,
+    as_dataframes,
+    collect_warnings,
+    merge_parameters,
+)
 from pfdea.errors import InputError
 from pfdea.layout import cohort_dir as layout_cohort_dir
 from pfdea.layout import read_json, read_subjects
 from pfdea.paths import RAW
 
-__all__ = ["MODELS", "BONE_LAYER", "DEFAULTS", "LesionAnalysis", "subject_surfaces", "lesion_rows",
-           "lesion_contact", "analyze_lesions", "stated_lesions", "lesion_tables", "comparison_table",
-           "study_tables", "build", "plot_lesion_maps"]
+__all__ = ["BONE_LAYER", "DEFAULTS", "MODELS", "LesionAnalysis", "analyze_lesions", "build", "comparison_table",
+           "lesion_contact", "lesion_rows", "lesion_tables", "plot_lesion_maps", "stated_lesions", "study_tables",
+           "subject_surfaces"]
 
 #: The two contact models compared.
-MODELS = ("cartilage_only", "lesion_aware")
+MODELS = ("cartilage_only", "exposed_bone", "lesion_aware")
 #: Bone layer of the lesion-aware model (pfdea.contact.BoneLayer defaults: E ~ subchondral bone
 #: tissue, an assumed 1 mm plate per body).
 BONE_LAYER = {"E": 1150.0, "nu": 0.3, "thickness_mm": 1.0}
@@ -168,10 +178,11 @@ class LesionAnalysis:
     facets : dict
         model -> facet rows (per trial) of every subject.
     exposed : pandas.DataFrame
-        :func:`lesion_contact` exposed-load rows of every subject.
+        :func:`lesion_contact` exposed-load rows of every subject, for ``exposed_bone`` and
+        ``lesion_aware`` (column ``model``).
     maps : dict
         model -> id -> {time_pct: per-face stress}; ``cartilage_only`` on the articular surface,
-        ``lesion_aware`` on the lesion-aware surface (articular faces first).
+        the others on the lesion-aware surface (articular faces first).
     stated : pandas.DataFrame
         :func:`stated_lesions` (empty for a cohort without ``phantom.json`` lesions).
     parameters : dict
@@ -191,14 +202,32 @@ class LesionAnalysis:
 
 
 def stated_lesions(cohort_dir) -> pd.DataFrame:
-    """The lesions a synthetic cohort's ``phantom.json`` states, one row each (``subject_id``,
-    ``name``, ``body``, ``facet``, ``major_mm``, ``minor_mm``, ``area_mm2`` of the bare-bone
-    ellipse, ``thickness_mm``); empty for real data or a cohort without lesions."""
-    from pfdea.synth.lesions import lesion_summary
+    """The lesions a synthetic cohort's ``phantom.json`` states (:mod:`pfdea.synth.lesions`), one row
+    each: ``subject_id``, ``name``, ``body``, ``facet``, ``major_mm``, ``minor_mm`` and ``area_mm2``
+    of the bare-bone ellipse, ``opening_area_mm2`` (as meshed), ``thickness_mm``; empty for real
+    data or a cohort without lesions.
 
+    Examples
+    --------
+    >>> from pfdea.synth.example import example_cohort_dir
+    >>> sorted(set(stated_lesions(example_cohort_dir()).subject_id))
+    ['s03', 's06']
+    """
     path = Path(cohort_dir) / "phantom.json"
     truth = read_json(path).get("truth", {}) if path.exists() else {}
-    return lesion_summary(truth)
+    columns = ["subject_id", "name", "body", "facet", "major_mm", "minor_mm", "area_mm2", "opening_area_mm2",
+               "thickness_mm"]
+    rows = []
+    for sid, entry in truth.items():
+        for x in entry.get("lesions", []) if isinstance(entry, dict) else []:
+            try:
+                rows.append({"subject_id": sid, "name": x["name"], "body": x["body"], "facet": x["facet"],
+                             "major_mm": float(x["semi_axes_mm"][0]), "minor_mm": float(x["semi_axes_mm"][1]),
+                             "area_mm2": float(x["area_mm2"]), "opening_area_mm2": float(x.get("opening_area_mm2", np.nan)),
+                             "thickness_mm": float(x["thickness_mm"])})
+            except (KeyError, TypeError, IndexError, ValueError) as err:
+                raise InputError(f"{path}: truth[{sid!r}]['lesions'] has an entry without a valid {err}") from None
+    return pd.DataFrame(rows, columns=columns)
 
 
 def analyze_lesions(raw_dir=RAW, ids=None, icp_options=None, method: str = "ray",
@@ -263,12 +292,13 @@ def analyze_lesions(raw_dir=RAW, ids=None, icp_options=None, method: str = "ray"
             facets["cartilage_only"].append(f0)
             maps["cartilage_only"][row.id] = m0
         sf = subject_surfaces(s)
-        f1, e1, m1 = lesion_contact(s, poses, sf, aware, method)
         members[s.id], surfaces[s.id] = s, sf
         lesions.append(lesion_rows(s, sf))
-        facets["lesion_aware"].append(f1)
-        exposed.append(e1)
-        maps["lesion_aware"][s.id] = m1
+        for model, mat in (("exposed_bone", base), ("lesion_aware", aware)):
+            f1, e1, m1 = lesion_contact(s, poses, sf, mat, method)
+            facets[model].append(f1)
+            exposed.append(e1.assign(model=model))
+            maps[model][s.id] = m1
     parameters = {"icp": icp, "material": dict(_gait.CHAPTER5_MATERIAL), "bone_layer": bone_layer,
                   "method": method, "time_points_pct": [float(p) for p in percents], "models": list(MODELS)}
     return LesionAnalysis(subjects=subjects, members=members, surfaces=surfaces,
@@ -306,8 +336,9 @@ def comparison_table(effect_sizes: pd.DataFrame) -> pd.DataFrame:
     for value in ("control_mean", "oa_mean", "cohens_d", "cohens_d_pooled"):
         for model in MODELS:
             out[f"{value}_{model}"] = wide[(value, model)].loc[order].to_numpy()
-    out["oa_mean_change_pct"] = 100.0 * (out.oa_mean_lesion_aware / out.oa_mean_cartilage_only - 1.0)
-    out["cohens_d_change"] = out.cohens_d_lesion_aware - out.cohens_d_cartilage_only
+    for model in MODELS[1:]:
+        out[f"oa_mean_change_pct_{model}"] = 100.0 * (out[f"oa_mean_{model}"] / out.oa_mean_cartilage_only - 1.0)
+        out[f"cohens_d_change_{model}"] = out[f"cohens_d_{model}"] - out.cohens_d_cartilage_only
     return out
 
 
@@ -320,7 +351,10 @@ def lesion_tables(analysis: LesionAnalysis) -> dict[str, pd.DataFrame]:
         averaged.append(avg.assign(model=model))
         outcomes.append(out.assign(model=model))
         effects.append(_gait.effect_size_table(out).assign(model=model))
-        anova.append(_gait.anova_table(out, log=True).assign(model=model))
+        if out.time_pct.nunique() >= 2:   # the mixed ANOVA needs two time points at least
+            anova.append(_gait.anova_table(out, log=True).assign(model=model))
+        else:
+            anova.append(pd.DataFrame({"measure": [], "log": [], "Source": []}).assign(model=model))
         curves.append(_gait.group_curves(out).assign(model=model))
 
     def stack(parts):
@@ -329,6 +363,7 @@ def lesion_tables(analysis: LesionAnalysis) -> dict[str, pd.DataFrame]:
 
     effect_sizes = stack(effects)
     keys = ["subject_id", "group", "side", "time_pct", "facet"]
+    keys = ["model"] + keys
     num = [c for c in analysis.exposed.columns if c not in keys + ["trial", "frame"]]
     exposed = analysis.exposed.groupby(keys, sort=False)[num].mean().reset_index()
     return {
@@ -373,8 +408,9 @@ def build(raw_dir=RAW, params=None) -> StudyTables:
 
 # ------------------------------------------------------------------------------------------ figures
 def plot_lesion_maps(analysis: LesionAnalysis, time_pct=25, ids=None, vmax: float | None = None,
-                     percentile: float = 99.5, cmap="viridis"):
-    """Patellar stress maps of the lesioned knees side by side: cartilage-only | lesion-aware.
+                     percentile: float = 99.5, cmap="viridis", models=("cartilage_only", "lesion_aware")):
+    """Patellar stress maps of the lesioned knees side by side, one column per model (default
+    cartilage-only | lesion-aware).
 
     One row per subject (default the subjects with a patellar or femoral lesion), at one
     loading-response time point (trial-averaged); the facet frame of
@@ -398,9 +434,13 @@ def plot_lesion_maps(analysis: LesionAnalysis, time_pct=25, ids=None, vmax: floa
         ids = [sid for sid in analysis.subjects.id if (tot[tot.subject_id == sid].lesion_area_mm2 > 0).any()]
     if not ids:
         raise InputError("plot_lesion_maps: no subject has a lesion")
-    values = [analysis.maps[m][sid][time_pct] for m in MODELS for sid in ids]
+    unknown = sorted(set(models) - set(MODELS))
+    if unknown:
+        raise InputError(f"plot_lesion_maps(models): unknown {unknown}; models are {MODELS}")
+    values = [analysis.maps[m][sid][time_pct] for m in models for sid in ids]
     scale = style.color_scale(values, percentile=percentile, vmax=vmax)
-    fig, axes = plt.subplots(len(ids), 2, figsize=(5.0, 2.0 * len(ids) + 0.5), squeeze=False, layout="constrained")
+    fig, axes = plt.subplots(len(ids), len(models), figsize=(2.5 * len(models), 2.0 * len(ids) + 0.5), squeeze=False,
+                             layout="constrained")
     mappable = None
     for i, sid in enumerate(ids):
         s = analysis.members[sid]
@@ -408,7 +448,7 @@ def plot_lesion_maps(analysis: LesionAnalysis, time_pct=25, ids=None, vmax: floa
         if s.side == "L":
             T = np.diag([-1.0, 1.0, 1.0, 1.0]) @ T
         surf = analysis.surfaces[sid]["patella"]
-        for j, model in enumerate(MODELS):
+        for j, model in enumerate(models):
             mesh = s.model.patella.cartilage.surface if model == "cartilage_only" else surf.cartilage.surface
             ax = face_map(axes[i, j], mesh, analysis.maps[model][sid][time_pct], T_frame_world=T, axes=(0, 2),
                           cmap=cmap, colorbar=False, scale=scale)

@@ -755,6 +755,11 @@ def displacement_sensitivity(sensitivity: pd.DataFrame, error_mm: float = 0.1) -
 
 
 # --------------------------------------------------------------------------- the dissertation
+def _at_precision(x: float, floor: float = 1e-12) -> str:
+    """``"< 1e-12"`` for a difference at round-off level (its digits vary between machines), else its value."""
+    return f"< {floor:.0e}" if abs(x) < floor else f"= {x:.1e}"
+
+
 def published_comparison(linearity: pd.DataFrame, poisson: pd.DataFrame, displacement: pd.DataFrame,
                          bands: pd.DataFrame | None = None, ratios: pd.DataFrame | None = None) -> pd.DataFrame:
     """What Appendix C (and the chapter 5 limitations) state, beside pfdea's synthetic numbers.
@@ -785,11 +790,11 @@ def published_comparison(linearity: pd.DataFrame, poisson: pd.DataFrame, displac
     rows = [
         {"claim": "stress linear in E (C.1.1; 4.3: 'increased by 2-fold, the stress will increase by 2-fold')",
          "dissertation": "expected linear, Figure C.1 (0.5-4 MPa)",
-         "pfdea": f"min R^2 = {r2_min:.12f}; max spread of stress/E = {spread:.1e}",
+         "pfdea": f"min R^2 = {r2_min:.12f}; max spread of stress/E {_at_precision(spread)}",
          "consistent": bool(r2_min > 1 - 1e-9 and spread < 1e-9)},
         {"claim": "stress rises non-linearly with Poisson's ratio (C.1.2)",
          "dissertation": "expected non-linear, increasing, Figure C.2",
-         "pfdea": f"monotone increasing: {mono}; stress/stress(0.42) - K/K(0.42) max {dk:.1e}; "
+         "pfdea": f"monotone increasing: {mono}; stress/stress(0.42) - K/K(0.42) max {_at_precision(dk)}; "
                   f"lowest ratio {rel_lo:.3f} at the smallest v",
          "consistent": bool(mono and dk < 1e-9)},
         {"claim": "contact of displacement-driven models changes up to 200 % for +/- 0.1 mm (Fregly, ch. 5)",

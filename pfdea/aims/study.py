@@ -30,6 +30,7 @@ STEPS = (
     ("gait", "cohort"),
     ("sensitivity", "specimens"),
     ("seating", "specimens"),
+    ("lesions", "cohort"),
 )
 
 

@@ -554,8 +554,8 @@ def model_to_sensel_grid(result, model, geometry: FilmGeometry | None = None) ->
     >>> import numpy as np, trimesh
     >>> from pfdea.contact import Cartilage, Material, solve
     >>> sq = np.array([[-1.0, -1, 0], [1, -1, 0], [1, 1, 0], [-1, 1, 0]])
-    >>> femur = Cartilage(trimesh.Trimesh(10 * sq, [[0, 1, 2], [0, 2, 3]]), [2.0, 2.0])
-    >>> pat = Cartilage(trimesh.Trimesh(5 * sq - [0, 0, 0.5], [[0, 2, 1], [0, 3, 2]]), [2.0, 2.0])
+    >>> femur = Cartilage(trimesh.Trimesh(10 * sq, [[0, 1, 2], [0, 2, 3]]), [2.0, 2.0], min_area_mm2=0, min_faces=0)
+    >>> pat = Cartilage(trimesh.Trimesh(5 * sq - [0, 0, 0.5], [[0, 2, 1], [0, 3, 2]]), [2.0, 2.0], min_area_mm2=0, min_faces=0)
     >>> res = solve(pat, femur, Material())
     >>> T = np.eye(4); T[:2, 3] = 20.0
     >>> g = model_to_sensel_grid(res, pat, FilmGeometry(T))
@@ -1208,7 +1208,7 @@ def build(raw_dir=RAW, params=None) -> StudyTables:
     Examples
     --------
     >>> from pfdea.synth.example import example_raw_dir
-    >>> st = build(example_raw_dir(), {"specimens": [1], "methods": ["ray"], "positions": ["15_neutral"],
+    >>> st = build(example_raw_dir(), {"methods": ["ray"], "positions": ["0_neutral", "15_neutral", "15_ir5"],
     ...                                "convergence_edges_mm": [4.0, 3.0]})
     >>> "03_agreement" in st, "02_mesh_convergence" in st
     (True, True)

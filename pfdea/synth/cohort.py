@@ -730,7 +730,7 @@ def write_cohort(out_dir, seed: int = 0, ids=None, cohort_obj: Cohort | None = N
         _json(d / "dsx" / "events.json", {"frame_rate_hz": FRAME_RATE_HZ, "trials": events})
         from pfdea.synth.lesions import write_lesions   # OA: full-thickness holes drilled into mr/ (issue 15)
         truth[s.id] = {"T_ct_mr": {b: [round(float(x), 9) + 0.0 for x in T.ravel()] for b, T in s.T_ct_mr.items()},
-                       "shape": dataclasses.asdict(s.shape), **write_lesions(s, d, c.seed)}
+                       "shape": dataclasses.asdict(s.shape), **write_lesions(s, d, c.seed, write_stl)}
     from pfdea import __version__
     _json(root / "phantom.json", {
         "synthetic": True,

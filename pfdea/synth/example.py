@@ -36,13 +36,14 @@ def _root() -> Path:
 
 @functools.lru_cache(maxsize=1)
 def example_specimen_dir() -> Path:
-    """Folder of synthetic specimen 1 (cartilage at :data:`EXAMPLE_EDGE_MM`), written once per process.
+    """Folder of synthetic specimen 1 (cartilage at :data:`EXAMPLE_EDGE_MM`; specimen 2 is written beside
+    it, for the two-specimen statistics of Aim 2), written once per process.
 
     Do not modify the files: every later caller in the process reads the same folder.
     """
     from pfdea.synth.specimens import write_specimens
 
-    return write_specimens(_root(), numbers=(1,), edge_mm=EXAMPLE_EDGE_MM, convergence_edges=(4.0, 3.0))[0]
+    return write_specimens(_root(), numbers=(1, 2), edge_mm=EXAMPLE_EDGE_MM, convergence_edges=(4.0, 3.0))[0]
 
 
 def example_raw_dir() -> Path:

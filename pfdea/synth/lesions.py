@@ -50,7 +50,7 @@ import trimesh
 
 from pfdea.errors import InputError
 
-__all__ = ["PLAN", "lesion_plan", "drill", "drill_subject", "write_lesions", "lesion_summary"]
+__all__ = ["MARGIN_MM", "PLAN", "WALL_SLOPE", "drill", "drill_subject", "lesion_plan", "write_lesions"]
 
 #: Lesion parameters of the OA subjects (each range is drawn uniformly per subject).
 #: patella: offsets along the lateral (+ lateral) and superior directions in fractions of the
@@ -61,7 +61,7 @@ __all__ = ["PLAN", "lesion_plan", "drill", "drill_subject", "write_lesions", "le
 #: ``probability`` that an OA subject has that lesion.
 PLAN = {
     "patella_lateral": {"body": "patella", "facet": "lateral", "probability": 1.0,
-                        "lateral": (0.35, 0.50), "superior": (-0.15, 0.20),
+                        "lateral": (0.35, 0.50), "superior": (-0.30, 0.00),
                         "radius_mm": (3.5, 6.0), "aspect": (0.65, 1.0)},
     "patella_medial": {"body": "patella", "facet": "medial", "probability": 0.4,
                        "lateral": (-0.50, -0.35), "superior": (-0.20, 0.10),
@@ -152,9 +152,35 @@ def _pinched(faces: np.ndarray, keep: np.ndarray) -> np.ndarray:
     return starts[counts > 1]
 
 
-def _arc_param(points: np.ndarray) -> np.ndarray:
-    seg = np.linalg.norm(np.roll(points, -1, axis=0) - points, axis=1)
-    return np.r_[0.0, np.cumsum(seg)[:-1]] / seg.sum()
+def _teeth(faces: np.ndarray, keep: np.ndarray, vertices, centre, e1, e2) -> np.ndarray:
+    """Kept faces owning a hole-outline edge that runs backwards (or nearly radially) in angle about
+    the centre: a tooth of the outline, where the wall would fold or stand on edge."""
+    idx = np.flatnonzero(keep)
+    half = faces[idx][:, [[0, 1], [1, 2], [2, 0]]].reshape(-1, 2)
+    owner = np.repeat(idx, 3)
+    m = int(faces.max()) + 1
+    free = ~np.isin(half[:, 0] * m + half[:, 1], half[:, 1] * m + half[:, 0])
+    half, owner = half[free], owner[free]
+    q0, q1 = vertices[half[:, 0]] - centre, vertices[half[:, 1]] - centre
+    step = np.angle(np.exp(1j * (np.arctan2(q1 @ e2, q1 @ e1) - np.arctan2(q0 @ e2, q0 @ e1))))
+    out = []
+    loops = _loops({int(a): int(b) for a, b in half.tolist()})
+    edge_of = {(int(a), int(b)): k for k, (a, b) in enumerate(half.tolist())}
+    for loop in loops:
+        k = np.array([edge_of[(loop[i], loop[(i + 1) % len(loop)])] for i in range(len(loop))])
+        turn = np.sign(step[k].sum())
+        bad = k[step[k] * turn <= 0.25 * np.abs(step[k]).mean()]   # backwards, or radial
+        out.extend(owner[bad].tolist())
+    return np.unique(np.array(out, dtype=np.int64))
+
+
+def _angle_param(points: np.ndarray, centre, e1, e2) -> np.ndarray:
+    """Loop parameter in [0, 1): the angle about the lesion centre, unwrapped from the first point
+    (made non-decreasing, so that a jagged outline still advances)."""
+    q = points - centre
+    ang = np.unwrap(np.arctan2(q @ e2, q @ e1))
+    ang = (ang - ang[0]) * np.sign(ang[-1] - ang[0] if len(ang) > 1 else 1.0)
+    return np.clip(np.maximum.accumulate(ang) / (2 * np.pi), 0.0, 1.0)
 
 
 def _zip(top: list, bottom: list, vertices: np.ndarray, e1, e2, centre) -> np.ndarray:
@@ -170,8 +196,8 @@ def _zip(top: list, bottom: list, vertices: np.ndarray, e1, e2, centre) -> np.nd
     a0 = ang(top[0])
     shift = int(np.argmin(np.abs(np.angle(np.exp(1j * (np.array([ang(v) for v in bottom]) - a0))))))
     bottom = bottom[shift:] + bottom[:shift]
-    tp = np.r_[_arc_param(vertices[top]), 1.0]
-    bp = np.r_[_arc_param(vertices[bottom]), 1.0]
+    tp = np.r_[_angle_param(vertices[top], centre, e1, e2), 1.0]
+    bp = np.r_[_angle_param(vertices[bottom], centre, e1, e2), 1.0]
     m, k = len(top), len(bottom)
     i = j = 0
     tris = []
@@ -272,19 +298,49 @@ def drill(mesh: trimesh.Trimesh, centre, normal, major_axis, semi_axes_mm, slope
         raise InputError(f"drill: the lesion comes {margin:.1f} mm from the cartilage margin (< {margin_mm:g}); "
                          "move it inward or make it smaller")
     opening = float(np.asarray(mesh.area_faces)[remove & bottom].sum())
-    for _ in range(10):   # unpinch the outlines: remove the faces around a pinched vertex
+    for _ in range(50):   # clean the outlines: no pinched vertex, no tooth sticking into the hole
         pinched = _pinched(faces, ~remove)
-        if len(pinched) == 0:
+        if len(pinched):
+            remove |= np.isin(faces, pinched).any(axis=1) & near & (top | bottom)
+            continue
+        teeth = _teeth(faces, ~remove, vertices, c, e1, e2)
+        if len(teeth) == 0:
             break
-        remove |= np.isin(faces, pinched).any(axis=1) & near & (top | bottom)
+        remove[teeth] = True
     keep = ~remove
     loops = _loops(_directed_boundary(faces[keep]))
     if len(loops) != 2:
         raise InputError(f"drill: the hole left {len(loops)} outlines, expected 2 (one per side)")
     lo_h = [float(np.mean(vertices[lp] @ n - c @ n)) for lp in loops]
     top_loop, bottom_loop = (loops[0], loops[1]) if lo_h[0] > lo_h[1] else (loops[1], loops[0])
+    # outlines onto their ellipses (a vertex moves less than an edge, in the tangent plane), so
+    # that they are star-shaped about the centre and the wall is stitched without folds
+    vertices = vertices.copy()
+    kept = faces[keep]
+
+    def normals_of(fs, pts):
+        return np.cross(pts[fs[:, 1]] - pts[fs[:, 0]], pts[fs[:, 2]] - pts[fs[:, 0]])
+
+    for loop, (ea, eb) in ((top_loop, (ta, tb)), (bottom_loop, (a, b))):
+        for v in loop:   # each vertex as far onto its ellipse as its faces allow without flipping
+            qv = vertices[v] - c
+            u1, u2 = qv @ e1, qv @ e2
+            k = 1.0 / np.sqrt((u1 / ea) ** 2 + (u2 / eb) ** 2)
+            target = c + (qv @ n) * n + k * u1 * e1 + k * u2 * e2
+            adj = kept[(kept == v).any(axis=1)]
+            ref = normals_of(adj, vertices)
+            for f in (1.0, 0.5, 0.25):
+                trial = vertices.copy()
+                trial[v] = vertices[v] + f * (target - vertices[v])
+                new = normals_of(adj, trial)
+                if (np.einsum("ij,ij->i", ref, new) > 0.25 * np.einsum("ij,ij->i", ref, ref)).all():
+                    vertices[v] = trial[v]
+                    break
     # wall orientation: the twins of the remaining faces' boundary half-edges
     wall = _zip(top_loop[::-1], bottom_loop[::-1], vertices, e1, e2, c)
+    wall_n = np.cross(vertices[wall[:, 1]] - vertices[wall[:, 0]], vertices[wall[:, 2]] - vertices[wall[:, 0]])
+    if ((wall_n @ n) <= 0).any():
+        raise InputError("drill: the crater wall folds (a wall face looks down); lesion too small for the mesh?")
     out = trimesh.Trimesh(vertices, np.vstack([faces[keep], wall]), process=False)
     out.remove_unreferenced_vertices()
     if not (out.is_watertight and out.is_winding_consistent and out.volume > 0):
@@ -327,7 +383,6 @@ def _placement(lesion: dict, shape, meshes: dict) -> tuple[np.ndarray, np.ndarra
     if lesion["body"] == "patella":
         cart = meshes["patella_cartilage"]
         lm = landmarks(shape)["patella"]
-        mid = (lm["medial"] + lm["lateral"]) / 2
         x = lm["lateral"] - lm["medial"]
         z = lm["superior"] - lm["inferior"]
         hw, hh = np.linalg.norm(x) / 2, np.linalg.norm(z) / 2
@@ -396,10 +451,11 @@ def drill_subject(subject, seed: int = 0) -> tuple[dict, list[dict]]:
     return mr, out
 
 
-def write_lesions(subject, folder, seed: int = 0) -> dict:
+def write_lesions(subject, folder, seed: int = 0, write=None) -> dict:
     """Drill an OA subject's lesions into its written MR cartilage files (``<folder>/mr/``).
 
-    Called by :func:`pfdea.synth.cohort.write_cohort` after a subject's files are written; a
+    Called by :func:`pfdea.synth.cohort.write_cohort` after a subject's files are written, with
+    ``write`` its STL writer (``write(path, mesh)``, :func:`pfdea.synth.cohort.write_stl`); a
     control is left untouched (nothing rewritten, empty dict).
 
     Returns
@@ -409,32 +465,11 @@ def write_lesions(subject, folder, seed: int = 0) -> dict:
     """
     from pathlib import Path
 
-    from pfdea.synth.cohort import write_stl
-
     mr, lesions = drill_subject(subject, seed)
     if not lesions:
         return {}
+    if not callable(write):
+        raise InputError("write_lesions: write must be the cohort's STL writer, write(path, mesh)")
     for key in sorted({f"{x['body']}_cartilage" for x in lesions}):
-        write_stl(Path(folder) / "mr" / f"{key}.stl", mr[key])
+        write(Path(folder) / "mr" / f"{key}.stl", mr[key])
     return {"lesions": lesions}
-
-
-def lesion_summary(truth: dict) -> "pd.DataFrame":
-    """One row per stated lesion of a cohort's ``phantom.json`` truth (``subject_id``, ``name``,
-    ``body``, ``facet``, ``semi_axes_mm``, ``area_mm2``, ``thickness_mm``); empty without lesions.
-
-    Examples
-    --------
-    >>> lesion_summary({"s04": {"T_ct_mr": {}}}).empty
-    True
-    """
-    import pandas as pd
-
-    rows = []
-    for sid, entry in truth.items():
-        for x in entry.get("lesions", []):
-            rows.append({"subject_id": sid, "name": x["name"], "body": x["body"], "facet": x["facet"],
-                         "major_mm": x["semi_axes_mm"][0], "minor_mm": x["semi_axes_mm"][1],
-                         "area_mm2": x["area_mm2"], "thickness_mm": x["thickness_mm"]})
-    return pd.DataFrame(rows, columns=["subject_id", "name", "body", "facet", "major_mm", "minor_mm",
-                                       "area_mm2", "thickness_mm"])
