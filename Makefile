@@ -32,7 +32,7 @@ report: phantom
 XDIST ?= -n 2
 
 test-unit: phantom
-	$(VENV)/bin/pytest tests -q $(XDIST)
+	$(VENV)/bin/pytest tests -q -rs $(XDIST)
 	$(VENV)/bin/pytest --doctest-modules pfdea -q $(XDIST)
 
 test-notebooks: phantom

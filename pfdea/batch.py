@@ -73,7 +73,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pfdea.errors import InputError
+from pfdea.errors import InputError, PfdeaWarning
+from pfdea.provenance import file_sha256
 
 __all__ = ["BatchWarning", "DEFAULTS", "MC_DEFAULTS", "FACETS", "FACET_METRICS", "FRAME_COLUMNS", "PROVENANCE",
            "MONTECARLO", "BatchResult", "TrialTask", "plan_trials", "prepared_subject",
@@ -108,23 +109,16 @@ _META_KEY = b"pfdea"
 _SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _CACHE_SIZE = 4
 _cache: OrderedDict[tuple, object] = OrderedDict()
-_cache_stats = {"loads": 0, "hits": 0}
+#: Per-process counts of subject preparations (``loads``) and cache ``hits`` (read by the benchmark).
+cache_stats = {"loads": 0, "hits": 0}
 
 
-class BatchWarning(UserWarning):
+class BatchWarning(PfdeaWarning):
     """Issued on the client when computed (subject, trial) results carried warnings on the worker
     (e.g. :class:`pfdea.contact.ContactWarning`); the messages are in :attr:`BatchResult.warnings`."""
 
 
 # ------------------------------------------------------------------------------------- hashing
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def _digest(obj) -> str:
     return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()
 
@@ -224,7 +218,7 @@ def plan_trials(raw_dir, params=None, ids=None) -> tuple[list[TrialTask], dict, 
         if unknown:
             raise InputError(f"batch(ids): unknown subjects {unknown}")
         subjects = subjects[subjects.id.isin(list(ids))]
-    inputs = {"subjects.csv": _sha256(cohort / "subjects.csv")}
+    inputs = {"subjects.csv": file_sha256(cohort / "subjects.csv")}
     tasks = []
     p_digest = _digest({"parameters": parameters, "columns": FRAME_COLUMNS})   # a new table layout recomputes
     for row in subjects.itertuples(index=False):
@@ -238,7 +232,7 @@ def plan_trials(raw_dir, params=None, ids=None) -> tuple[list[TrialTask], dict, 
         sha = {}
         for f in common + list(trial_files.values()):
             rel = str(f.relative_to(cohort))
-            sha[rel] = _sha256(f) if f.is_file() else None
+            sha[rel] = file_sha256(f) if f.is_file() else None
         inputs.update(sha)
         subject_digest = _digest({"files": sha, "group": row.group, "side": row.side})
         for t in trials:
@@ -271,10 +265,10 @@ def prepared_subject(cohort_dir, subject_id: str, group: str, side: str, subject
     key = (str(Path(cohort_dir) / subject_id), subject_digest)
     if key in _cache:
         _cache.move_to_end(key)
-        _cache_stats["hits"] += 1
+        cache_stats["hits"] += 1
         return _cache[key]
     subject = load_subject(cohort_dir, subject_id, group, side)
-    _cache_stats["loads"] += 1
+    cache_stats["loads"] += 1
     _cache[key] = subject
     while len(_cache) > _CACHE_SIZE:
         _cache.popitem(last=False)
@@ -469,7 +463,7 @@ def _plan_mc(raw_dir, mc: dict) -> tuple[list[_McTask], dict, dict]:
         raise InputError(f"{folder}: specimen folder not found (needed by the Monte Carlo; write it with "
                          "`pfdea phantom`)")
     files = sorted(f for f in folder.rglob("*") if f.is_file())
-    inputs = {str(f.relative_to(Path(raw_dir))): _sha256(f) for f in files}
+    inputs = {str(f.relative_to(Path(raw_dir))): file_sha256(f) for f in files}
     spec_digest = _digest(inputs)
     tasks = []
     for method in p["methods"]:

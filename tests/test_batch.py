@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 
 from pfdea import batch
+from pfdea.provenance import file_sha256
 from pfdea.synth.example import example_cohort_dir
 
 
@@ -59,7 +60,7 @@ def test_table_layout_and_provenance(serial, cohort):
     assert np.allclose(w * frames.lateral_cop_x + (1 - w) * frames.medial_cop_x, frames.total_cop_x)
     prov = json.loads((out / batch.PROVENANCE).read_text())
     assert sorted(prov["partitions"]) == sorted(p.name for p in out.glob("*.parquet"))
-    assert prov["inputs_sha256"]["s04/dsx/trial_1.csv"] == batch._sha256(cohort / "s04" / "dsx" / "trial_1.csv")
+    assert prov["inputs_sha256"]["s04/dsx/trial_1.csv"] == file_sha256(cohort / "s04" / "dsx" / "trial_1.csv")
     assert prov["parameters"]["material"] == {"E": 2.0, "nu": 0.45, "law": "linear"}
     assert {"pfdea", "dask", "pyarrow"} <= set(prov["versions"]) and prov["failures"] == []
 

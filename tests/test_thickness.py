@@ -173,7 +173,6 @@ def test_bad_meshes(spheres):
 LENHART = knee_geometry_dir()
 
 
-@pytest.mark.skipif(LENHART is None, reason="../shared/data/knee-geometry/lenhart2015 not present")
 def test_lenhart_knee_thickness_matches_its_source_notes():
     """SOURCE.md: ray from each articular face centre along the inward normal, clamped to 1-10 mm,
     gives a mean of about 2.1 mm (patella) and 2.0 mm (femur)."""

@@ -105,7 +105,7 @@ def _timed_run(cohort, out, workers: int):
         with get_task_stream(client) as ts:
             res = batch.run_batch(cohort, out, client=client, progress=False)
         cpu1 = client.run(time.process_time)
-        stats = client.run(lambda: dict(batch._cache_stats))
+        stats = client.run(lambda: dict(batch.cache_stats))
     finally:
         client.close()
         cluster.close()
