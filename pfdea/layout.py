@@ -35,7 +35,7 @@ from pfdea.errors import InputError
 
 __all__ = [
     "MESH_SUFFIXES", "ALIGNMENTS", "GROUPS", "BODIES", "FilmPlacement", "Specimen",
-    "read_json", "find_mesh", "read_points", "read_specimen", "position_name", "parse_position",
+    "read_json", "find_mesh", "read_points", "specimen_dir", "read_specimen", "position_name", "parse_position",
     "position_sort_key", "positions", "trial_folders", "trial_folder", "trial_number", "read_trial_inputs",
     "cohort_dir", "read_subjects", "read_dsx_trial", "read_events", "read_landmarks", "read_truth",
 ]
@@ -219,6 +219,23 @@ class Specimen:
 
 #: Mesh names of a specimen folder (``tibia_bone`` is optional).
 SPECIMEN_MESHES = ("femur_bone", "femur_cartilage", "patella_bone", "patella_cartilage")
+
+
+def specimen_dir(raw_dir, specimen) -> Path:
+    """``<raw_dir>/specimens/<specimen>`` (an int ``n`` means ``specimen_<n>``), which must exist.
+
+    Examples
+    --------
+    >>> from pfdea.synth.example import example_raw_dir
+    >>> specimen_dir(example_raw_dir(), 1).name
+    'specimen_1'
+    """
+    name = f"specimen_{specimen}" if isinstance(specimen, (int, np.integer)) else str(specimen)
+    folder = Path(raw_dir) / "specimens" / name
+    if not folder.is_dir():
+        raise InputError(f"{folder}: specimen folder not found (write the synthetic inputs with "
+                         f"`pfdea phantom --out {raw_dir}`)")
+    return folder
 
 
 def read_specimen(folder, require_meshes: bool = True) -> Specimen:

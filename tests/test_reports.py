@@ -71,11 +71,20 @@ def test_exported_report_is_self_contained(tmp_path):
     assert 'href="https://doi.org/10.1/x"' in page                               # reader links stay
 
 
-@pytest.mark.parametrize("path", _all_reports() or [None], ids=lambda p: p.name if p else "no-reports-yet")
-def test_every_written_report_loads_nothing_from_the_network(path):
-    if path is None:
-        pytest.skip("no reports/*.html yet (made by `make report`)")
-    assert report.external_references(path.read_text(encoding="utf-8")) == [], path
+_NOTEBOOKS = sorted((Path(__file__).resolve().parents[1] / "notebooks").glob("[0-9][0-9]_*.ipynb"))
+
+
+@pytest.mark.parametrize("notebook", _NOTEBOOKS, ids=lambda p: p.stem)
+def test_every_notebook_exports_a_report_that_loads_nothing_from_the_network(notebook, tmp_path):
+    """Each stored notebook (with its outputs) exported as a collaborator gets it; and every report
+    already written by `make report`, when there are some."""
+    import nbformat
+
+    out = report.export_html(nbformat.read(notebook, as_version=4), tmp_path / f"{notebook.stem}.html")
+    assert report.external_references(out.read_text(encoding="utf-8")) == [], notebook
+    written = [p for p in _all_reports() if p.stem == notebook.stem]
+    for path in written:
+        assert report.external_references(path.read_text(encoding="utf-8")) == [], path
 
 
 def test_kernel_is_quiet_and_local(tmp_path, capfd):

@@ -39,6 +39,7 @@ from pfdea.aims import sensitivity as _sens
 from pfdea.aims import validation as _val
 from pfdea.aims.tables import StudyTables, as_dataframes, merge_parameters
 from pfdea.errors import InputError
+from pfdea.layout import specimen_dir
 from pfdea.paths import PROCESSED, RAW
 
 __all__ = ["DOFS", "KINEMATIC", "mode_name", "DEFAULTS", "tendon_geometry", "seat_pose", "seating_poses",
@@ -85,15 +86,6 @@ def _dofs_list(dofs):
     for d in dofs:
         mode_name(d)
     return dofs
-
-
-def _specimen_dir(raw_dir, specimen) -> Path:
-    name = f"specimen_{specimen}" if isinstance(specimen, (int, np.integer)) else str(specimen)
-    folder = Path(raw_dir) / "specimens" / name
-    if not folder.is_dir():
-        raise InputError(f"{folder}: specimen folder not found (write the synthetic inputs with "
-                         f"`pfdea phantom --out {raw_dir}`)")
-    return folder
 
 
 # ---------------------------------------------------------------------------- one seating
@@ -267,9 +259,9 @@ def load_driven_table(raw_dir=RAW, specimens=(1, 2), positions=None, dofs=DOFS, 
         iterator = tqdm(jobs, desc="seating positions", disable=None, leave=False)
     for spec, pos in iterator:
         if spec not in models:
-            models[spec] = _val.load_specimen(_specimen_dir(raw_dir, spec))
+            models[spec] = _val.load_specimen(specimen_dir(raw_dir, spec))
         model = models[spec]
-        folder = _specimen_dir(raw_dir, spec) / "positions" / pos
+        folder = specimen_dir(raw_dir, spec) / "positions" / pos
         res, rows = _val.solve_position(model, folder, material, method, max_depth_mm)
         rows = rows.assign(method=KINEMATIC, contact_method=method)
         parts.append(rows)
@@ -752,7 +744,7 @@ def study_tables(tables: dict, raw_dir=RAW, params=None) -> StudyTables:
          "rig_angles_deg": [mu.coronal_angle_deg for mu in RIG_MUSCLES], "force_tol": FORCE_TOL,
          "material": {"E": m.E, "nu": m.nu, "law": m.law}}
     specs = list(dict.fromkeys([*p["specimens"], p["mc_specimen"]]))
-    inputs = list(dict.fromkeys(_specimen_dir(raw_dir, s) for s in specs))
+    inputs = list(dict.fromkeys(specimen_dir(raw_dir, s) for s in specs))
     return StudyTables("07_load_driven", as_dataframes(tables), p, inputs, decimals=6)
 
 
@@ -793,10 +785,10 @@ def build(raw_dir=RAW, params=None, progress: bool = True) -> StudyTables:
         t["07_published_agreement"] = _val.published_agreement(agree)
     if p["n_draws"]:
         prec = _sens.DSX_PRECISION[p["scenario"]]
-        model = _val.load_specimen(_specimen_dir(raw_dir, p["mc_specimen"]))
+        model = _val.load_specimen(specimen_dir(raw_dir, p["mc_specimen"]))
         poses, tibias = {}, {}
         for pos in p["mc_positions"]:
-            pose = _val.position_pose(model, _specimen_dir(raw_dir, p["mc_specimen"]) / "positions" / pos)
+            pose = _val.position_pose(model, specimen_dir(raw_dir, p["mc_specimen"]) / "positions" / pos)
             poses[pos], tibias[pos] = pose["T_femur_patella"], pose.get("T_femur_tibia")
         mc = monte_carlo(model, poses, tibias, prec["sd_mm"], prec["sd_deg"], int(p["n_draws"]), p["seed"], dofs,
                          method=p["method"], progress=progress)

@@ -38,6 +38,7 @@ import pandas as pd
 
 from pfdea.aims.tables import StudyTables, as_dataframes, merge_parameters
 from pfdea.errors import InputError
+from pfdea.layout import specimen_dir
 from pfdea.paths import PROCESSED, RAW
 
 __all__ = ["BASE_MATERIAL", "METRIC_COLUMNS", "CONVERGENCE_EDGES_MM", "SEED_CONVERGENCE_PCT",
@@ -255,15 +256,6 @@ def validation_positions() -> list[str]:
     return list(dict.fromkeys(dissertation_table("4.1").position))
 
 
-def _specimen_dir(raw_dir, specimen) -> Path:
-    name = f"specimen_{specimen}" if isinstance(specimen, (int, np.integer)) else str(specimen)
-    folder = Path(raw_dir) / "specimens" / name
-    if not folder.is_dir():
-        raise InputError(f"{folder}: specimen folder not found (write the synthetic inputs with "
-                         f"`pfdea phantom --out {raw_dir}`)")
-    return folder
-
-
 def _progress(iterable, desc, total=None, progress=True):
     if not progress:
         return iterable
@@ -306,7 +298,7 @@ def validation_table(raw_dir=RAW, specimens=(1, 2), methods=("ray", "seed"), pos
     current = None
     for spec, pos in _progress(jobs, "validation positions", len(jobs), progress):
         if spec != current:
-            folder = _specimen_dir(raw_dir, spec)
+            folder = specimen_dir(raw_dir, spec)
             model = models[spec] = load_specimen(folder)
             current = spec
         for method in methods:
@@ -686,7 +678,7 @@ def map_comparison(results: dict, models: dict, raw_dir=RAW, threshold_mpa: floa
     geometries = {spec: film_geometry(m) for spec, m in models.items()}
     for (spec, pos, method), res in results.items():
         model = models[spec]
-        pose = position_pose(model, _specimen_dir(raw_dir, spec) / "positions" / pos)
+        pose = position_pose(model, specimen_dir(raw_dir, spec) / "positions" / pos)
         if pose["pressure"] is None:
             continue
         film = pose["pressure"].pressure[0]
@@ -800,7 +792,7 @@ def convergence_study(raw_dir=RAW, specimen=1, position: str = "15_neutral", edg
     """
     from pfdea.model import JointModel
 
-    folder = _specimen_dir(raw_dir, specimen)
+    folder = specimen_dir(raw_dir, specimen)
     base = load_specimen(folder)
     pose = position_pose(base, folder / "positions" / position)
     rows = []
@@ -1198,7 +1190,7 @@ def study_tables(tables: dict, raw_dir=RAW, params=None) -> StudyTables:
     if p["positions"] is None:
         p["positions"] = validation_positions()
     p = {**p, "material": {"E": BASE_MATERIAL.E, "nu": BASE_MATERIAL.nu, "law": BASE_MATERIAL.law}}
-    inputs = [_specimen_dir(raw_dir, s) for s in p["specimens"]]
+    inputs = [specimen_dir(raw_dir, s) for s in p["specimens"]]
     return StudyTables("02_03_aim2", as_dataframes(tables), p, inputs, decimals=6)
 
 
@@ -1216,7 +1208,7 @@ def build(raw_dir=RAW, params=None) -> StudyTables:
     p = merge_parameters(DEFAULTS, params, "validation.build")
     raw_dir = Path(raw_dir)
     specimens, methods = list(p["specimens"]), list(p["methods"])
-    models = [load_specimen(_specimen_dir(raw_dir, s)) for s in specimens]
+    models = [load_specimen(specimen_dir(raw_dir, s)) for s in specimens]
     t = {}
     t["02_split_summary"] = pd.concat([split_summary(m).assign(specimen=m.name) for m in models], ignore_index=True)
     t["02_thickness_summary"] = pd.concat([thickness_summary(m).assign(specimen=m.name) for m in models],
