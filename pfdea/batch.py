@@ -570,9 +570,10 @@ def local_cluster(workers: int | None = None, **kwargs):
 
     Examples
     --------
-    >>> cluster = local_cluster(1)                          # doctest: +SKIP
-    >>> cluster.scheduler_address.startswith("tcp://127.0.0.1:")  # doctest: +SKIP
+    >>> cluster = local_cluster(1)
+    >>> cluster.scheduler_address.startswith("tcp://127.0.0.1:")
     True
+    >>> cluster.close()
     """
     from distributed import LocalCluster
 

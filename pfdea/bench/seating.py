@@ -65,10 +65,8 @@ def run(positions=POSITIONS, repeats: int = 5, engines=(None, "exact")) -> pd.Da
         ``seat/solve``, ``evaluations``, ``iterations``, ``moved_mm``, ``moved_deg``,
         ``residual_pct`` (force residual, % of the load) and ``tension_n``.
 
-    Examples
-    --------
-    >>> from pfdea.bench.seating import run
-    >>> df = run(positions=("45_neutral",), repeats=1)       # doctest: +SKIP
+    The benchmark runs on ``data/raw/specimens/specimen_1`` (written by ``pfdea phantom``); its
+    figures are printed, never asserted: ``python -m pfdea.bench.seating``.
     """
     from pfdea.aims.validation import load_specimen, position_pose
     from pfdea.contact import Material, solve
