@@ -208,16 +208,11 @@ def plan_trials(raw_dir, params=None, ids=None) -> tuple[list[TrialTask], dict, 
     ['s04__trial_1.parquet', 's04__trial_2.parquet', 's04__trial_3.parquet']
     """
     from pfdea.layout import cohort_dir as layout_cohort_dir
-    from pfdea.layout import read_subjects
+    from pfdea.layout import read_subjects, select_subjects
 
     parameters = _resolved_parameters(params)
     cohort = layout_cohort_dir(raw_dir).resolve()
-    subjects = read_subjects(cohort)
-    if ids is not None:
-        unknown = sorted(set(ids) - set(subjects.id))
-        if unknown:
-            raise InputError(f"batch(ids): unknown subjects {unknown}")
-        subjects = subjects[subjects.id.isin(list(ids))]
+    subjects = select_subjects(read_subjects(cohort), ids, "batch")
     inputs = {"subjects.csv": file_sha256(cohort / "subjects.csv")}
     tasks = []
     p_digest = _digest({"parameters": parameters, "columns": FRAME_COLUMNS})   # a new table layout recomputes
@@ -340,14 +335,11 @@ def trial_frames(subject, registration: dict, trial: str, parameters: dict) -> p
         res = solve(patella.cartilage.transformed(T["patella"]), femur.cartilage.transformed(T["femur"]),
                     material, method=parameters["method"])
         table = summarize(res, labels, frame=T["patella"] @ patella.frame).set_index("facet")
-        over = {"lateral": int((res.over_thickness & (labels == "lateral")).sum()),
-                "medial": int((res.over_thickness & (labels == "medial")).sum()),
-                "total": res.n_over_thickness}
         row = {"subject_id": subject.id, "group": subject.group, "side": subject.side, "trial": trial,
                "frame": int(pose["frame"]), "time_pct": float(pose["time_pct"])}
         for f in FACETS:
             for m in FACET_METRICS:
-                row[f"{f}_{m}"] = over[f] if m == "n_over_thickness" else table.loc[f, m]
+                row[f"{f}_{m}"] = table.loc[f, m]
         for m in _KINEMATICS:
             row[m] = float(getattr(k, m))
         for b in ("femur", "patella"):

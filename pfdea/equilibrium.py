@@ -100,6 +100,7 @@ from scipy.optimize import least_squares
 from scipy.spatial.transform import Rotation
 
 from pfdea.contact import Cartilage, ContactResult, Material, solve
+from pfdea import _checks
 from pfdea.errors import InputError
 
 __all__ = [
@@ -164,15 +165,6 @@ def _vector(value, name, unit=False):
     return v
 
 
-def _number(value, name, minimum=None, strict=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) \
-            or not np.isfinite(value):
-        raise InputError(f"{name}={value!r}: must be a finite number")
-    if minimum is not None and (value < minimum or (strict and value == minimum)):
-        raise InputError(f"{name}={value!r}: must be {'>' if strict else '>='} {minimum}")
-    return float(value)
-
-
 @dataclass(frozen=True)
 class TendonLoad:
     """A tendon force of known magnitude on the patella.
@@ -206,7 +198,7 @@ class TendonLoad:
     frame: str = "femur"
 
     def __post_init__(self):
-        object.__setattr__(self, "force_n", _number(self.force_n, f"TendonLoad {self.name!r}: force_n", 0.0))
+        object.__setattr__(self, "force_n", _checks.finite_number(self.force_n, f"TendonLoad {self.name!r}: force_n", nonnegative=True))
         object.__setattr__(self, "direction", _vector(self.direction, f"TendonLoad {self.name!r}: direction",
                                                       unit=True))
         object.__setattr__(self, "point", _vector(self.point, f"TendonLoad {self.name!r}: point"))
@@ -242,8 +234,8 @@ class PatellarTendon:
         object.__setattr__(self, "patella_point", _vector(self.patella_point, "PatellarTendon: patella_point"))
         object.__setattr__(self, "tibia_point", _vector(self.tibia_point, "PatellarTendon: tibia_point"))
         if self.length_mm is not None:
-            object.__setattr__(self, "length_mm", _number(self.length_mm, "PatellarTendon: length_mm", 0.0,
-                                                          strict=True))
+            object.__setattr__(self, "length_mm", _checks.finite_number(self.length_mm, "PatellarTendon: length_mm",
+                                                                        positive=True))
 
 
 @dataclass(frozen=True)
@@ -736,9 +728,9 @@ def seat(patella, femur, material, force_n=None, dofs: str = "translation", *, l
 
     femur_frame = np.eye(4) if femur_frame is None else check_rigid(femur_frame, name="femur_frame")
     patella_frame = np.eye(4) if patella_frame is None else check_rigid(patella_frame, name="patella_frame")
-    tol = _number(tol, "tol", 0.0, strict=True)
-    max_travel_mm = _number(max_travel_mm, "max_travel_mm", 0.0, strict=True)
-    max_rotation_deg = _number(max_rotation_deg, "max_rotation_deg", 0.0, strict=True)
+    tol = _checks.finite_number(tol, "tol", positive=True)
+    max_travel_mm = _checks.finite_number(max_travel_mm, "max_travel_mm", positive=True)
+    max_rotation_deg = _checks.finite_number(max_rotation_deg, "max_rotation_deg", positive=True)
     if isinstance(max_evaluations, bool) or not isinstance(max_evaluations, (int, np.integer)) or max_evaluations < 1:
         raise InputError(f"max_evaluations={max_evaluations!r}: must be a positive integer")
     total = (0.0 if force is None else np.linalg.norm(force)) + sum(ld.force_n for ld in loads)

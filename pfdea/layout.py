@@ -37,7 +37,7 @@ __all__ = [
     "MESH_SUFFIXES", "ALIGNMENTS", "GROUPS", "BODIES", "FilmPlacement", "Specimen",
     "read_json", "find_mesh", "read_points", "specimen_dir", "read_specimen", "position_name", "parse_position",
     "position_sort_key", "positions", "trial_folders", "trial_folder", "trial_number", "read_trial_inputs",
-    "cohort_dir", "read_subjects", "read_dsx_trial", "read_events", "read_landmarks", "read_truth",
+    "cohort_dir", "read_subjects", "select_subjects", "read_dsx_trial", "read_events", "read_landmarks", "read_truth",
 ]
 
 #: Mesh file suffixes accepted wherever the layout names a mesh, in the order they are looked for.
@@ -484,6 +484,24 @@ def read_subjects(cohort) -> pd.DataFrame:
     if any(sizes.get(g, 0) < 2 for g in GROUPS):
         raise InputError(f"{path}: each group needs at least 2 subjects, got {sizes.to_dict()}")
     return table
+
+
+def select_subjects(subjects: pd.DataFrame, ids, where: str) -> pd.DataFrame:
+    """The rows of ``subjects`` (:func:`read_subjects`) whose ``id`` is in ``ids``, in the table's
+    order; all of them when ``ids`` is None. An id not in the table is an error naming ``where``.
+
+    Examples
+    --------
+    >>> t = pd.DataFrame({"id": ["s04", "s03"], "group": ["control", "oa"]})
+    >>> select_subjects(t, ["s03"], "demo").id.tolist()
+    ['s03']
+    """
+    if ids is None:
+        return subjects
+    unknown = sorted(set(ids) - set(subjects.id))
+    if unknown:
+        raise InputError(f"{where}(ids): unknown subjects {unknown}")
+    return subjects[subjects.id.isin(list(ids))].reset_index(drop=True)
 
 
 def read_dsx_trial(path, max_translation_mm: float = 2000.0) -> dict:

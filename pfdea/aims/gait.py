@@ -36,7 +36,8 @@ from pfdea import frames as _frames
 from pfdea import stats as _stats
 from pfdea.aims.tables import StudyTables, as_dataframes, merge_parameters
 from pfdea.errors import InputError
-from pfdea.layout import BODIES, GROUPS, read_dsx_trial, read_events, read_landmarks, read_subjects, read_truth, trial_number
+from pfdea.layout import (BODIES, GROUPS, read_dsx_trial, read_events, read_landmarks, read_subjects, read_truth,
+                          select_subjects, trial_number)
 from pfdea.layout import cohort_dir as layout_cohort_dir
 from pfdea.paths import PROCESSED, RAW
 
@@ -340,15 +341,12 @@ def subject_contact(subject: CohortSubject, poses: list[dict], material=None, me
         res = solve(patella.cartilage.transformed(T["patella"]), femur.cartilage.transformed(T["femur"]),
                     material, method=method)
         table = summarize(res, patella.facet_labels)
-        over = {"lateral": int((res.over_thickness & (patella.facet_labels == "lateral")).sum()),
-                "medial": int((res.over_thickness & (patella.facet_labels == "medial")).sum()),
-                "total": res.n_over_thickness}
         for r in table.itertuples(index=False):
             rows.append({"subject_id": subject.id, "group": subject.group, "side": subject.side,
                          "trial": pose["trial"], "time_pct": pose["time_pct"], "frame": pose["frame"],
                          "facet": r.facet, "area_mm2": r.area_mm2, "mean_mpa": r.mean_mpa,
                          "peak_mpa": r.peak_mpa, "force_n": r.force_n, "n_faces": r.n_faces,
-                         "n_over_thickness": over[r.facet]})
+                         "n_over_thickness": r.n_over_thickness})
         key = pose["time_pct"]
         sums[key] = sums.get(key, 0.0) + res.stress
         counts[key] = counts.get(key, 0) + 1
@@ -458,12 +456,7 @@ def analyze_cohort(raw_dir=RAW, ids=None, icp_options=None, material=None, metho
     from pfdea.contact import Material
 
     cohort_dir = layout_cohort_dir(raw_dir)
-    subjects = read_subjects(cohort_dir)
-    if ids is not None:
-        unknown = sorted(set(ids) - set(subjects.id))
-        if unknown:
-            raise InputError(f"analyze_cohort(ids): unknown subjects {unknown}")
-        subjects = subjects[subjects.id.isin(list(ids))].reset_index(drop=True)
+    subjects = select_subjects(read_subjects(cohort_dir), ids, "analyze_cohort")
     material = Material(**CHAPTER5_MATERIAL) if material is None else material
     icp = {**ICP_OPTIONS, **(icp_options or {})}
     members, registrations, facets, maps, kinematics = {}, {}, [], {}, []

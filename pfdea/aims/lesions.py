@@ -49,7 +49,7 @@ from pfdea.aims.tables import (
 )
 from pfdea.errors import InputError
 from pfdea.layout import cohort_dir as layout_cohort_dir
-from pfdea.layout import read_json, read_subjects
+from pfdea.layout import read_json, read_subjects, select_subjects
 from pfdea.paths import RAW
 
 __all__ = ["BONE_LAYER", "DEFAULTS", "MODELS", "LesionAnalysis", "analyze_lesions", "build", "comparison_table",
@@ -148,10 +148,9 @@ def lesion_contact(subject, poses: list[dict], surfaces: dict, material=None, me
                     material, method=method)
         at = {"trial": pose["trial"], "time_pct": pose["time_pct"], "frame": pose["frame"]}
         for r in summarize(res, labels).itertuples(index=False):
-            sel = labels == r.facet if r.facet != "total" else np.ones(len(labels), bool)
             rows.append({**ids, **at, "facet": r.facet, "area_mm2": r.area_mm2, "mean_mpa": r.mean_mpa,
                          "peak_mpa": r.peak_mpa, "force_n": r.force_n, "n_faces": r.n_faces,
-                         "n_over_thickness": int((res.over_thickness & sel).sum())})
+                         "n_over_thickness": r.n_over_thickness})
         exposed.append(exposed_load(res, p_surf, f_surf, labels=labels).assign(**ids, **at))
         sums[pose["time_pct"]] = sums.get(pose["time_pct"], 0.0) + res.stress
         counts[pose["time_pct"]] = counts.get(pose["time_pct"], 0) + 1
@@ -268,12 +267,7 @@ def analyze_lesions(raw_dir=RAW, ids=None, icp_options=None, method: str = "ray"
         icp = analysis.parameters.get("icp", {})
     else:
         cohort_dir = layout_cohort_dir(raw_dir)
-        subjects = read_subjects(cohort_dir)
-        if ids is not None:
-            unknown = sorted(set(ids) - set(subjects.id))
-            if unknown:
-                raise InputError(f"analyze_lesions(ids): unknown subjects {unknown}")
-            subjects = subjects[subjects.id.isin(list(ids))].reset_index(drop=True)
+        subjects = select_subjects(read_subjects(cohort_dir), ids, "analyze_lesions")
         icp = {**_gait.ICP_OPTIONS, **(icp_options or {})}
     members, surfaces, lesions, exposed = {}, {}, [], []
     facets = {m: [] for m in MODELS}
