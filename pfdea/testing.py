@@ -220,7 +220,7 @@ def flat_on_flat(edge_mm, depth_mm=0.5, half_width_mm=5.0, h_patella=2.0, femur_
 # the real knee
 @functools.lru_cache(maxsize=1)
 def lenhart_knee():
-    """The Lenhart 2015 knee as (patella, femur, T_femur_patella_native), or None when absent.
+    """The Lenhart 2015 knee (shipped with pfdea) as (patella, femur, T_femur_patella_native).
 
     Cached: later calls return the same (read-only) objects.
 
@@ -233,14 +233,12 @@ def lenhart_knee():
     --------
     >>> from pfdea.testing import lenhart_knee
     >>> knee = lenhart_knee()
-    >>> knee is None or knee[0].n_faces == 6052
-    True
+    >>> knee[0].n_faces, knee[1].n_faces
+    (6052, 29782)
     """
     from pfdea import mesh, paths, thickness
 
     folder = paths.knee_geometry_dir()
-    if folder is None:
-        return None
 
     def load(name):
         return mesh.load(folder / f"lenhart2015-R-{name}.stl", units="m")

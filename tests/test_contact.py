@@ -144,8 +144,6 @@ def test_posed_copies_share_thickness_and_keep_geometry():
 @pytest.fixture(scope="module")
 def lenhart():
     knee = testing.lenhart_knee()
-    if knee is None:
-        pytest.skip("Lenhart 2015 knee geometry not present")
     return knee
 
 

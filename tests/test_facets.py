@@ -127,8 +127,6 @@ def test_summarize_rejects_bad_labels(labels, match):
 
 def test_lenhart_facets():
     knee = testing.lenhart_knee()
-    if knee is None:
-        pytest.skip("Lenhart 2015 knee geometry not present")
     patella, femur, T = knee
     v = patella.surface.vertices                        # OpenSim patella frame: y superior, z to the right
     sup, inf, med, lat = v[v[:, 1].argmax()], v[v[:, 1].argmin()], v[v[:, 2].argmin()], v[v[:, 2].argmax()]

@@ -189,8 +189,6 @@ def test_engines_agree_on_the_phantom(phantom, rule, max_depth):
 @pytest.fixture(scope="module")
 def lenhart():
     knee = testing.lenhart_knee()
-    if knee is None:
-        pytest.skip("Lenhart 2015 knee geometry not present")
     return knee
 
 

@@ -240,7 +240,7 @@ def test_thickness_by_ray_engines_agree(spheres):
         cartilage_thickness(cartilage, bone, method="ray", engine="cuda")
 
 
-@pytest.mark.skipif(LENHART is None or "embree" not in ENGINES, reason="Lenhart knee or open3d missing")
+@pytest.mark.skipif("embree" not in ENGINES, reason="open3d RaycastingScene not importable")
 def test_lenhart_thickness_by_ray_engines_agree():
     fem_cart = load(LENHART / "lenhart2015-R-femur-cartilage.stl", units="m")
     fem_bone = load(LENHART / "lenhart2015-R-femur-subchondral-bone.stl", units="m")

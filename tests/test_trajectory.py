@@ -78,8 +78,6 @@ def _check_against_loop(traj, results, table, femur_poses=None):
 @pytest.fixture(scope="module")
 def lenhart():
     knee = testing.lenhart_knee()
-    if knee is None:
-        pytest.skip("Lenhart 2015 knee geometry not present")
     patella, femur, T = knee
     rng = np.random.default_rng(5)
     poses = []

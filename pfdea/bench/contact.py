@@ -89,12 +89,8 @@ def main(repeats: int = 7) -> None:
     pd.set_option("display.width", 200)
     pd.set_option("display.max_columns", 20)
     rows = []
-    knee = lenhart_knee()
-    if knee is None:
-        print("Lenhart knee: not found (pfdea.paths.knee_geometry_dir() is None); skipped")
-    else:
-        patella, femur, T = knee
-        rows.append(_timing_row("Lenhart native", patella.transformed(T), femur, repeats, 3))
+    patella, femur, T = lenhart_knee()
+    rows.append(_timing_row("Lenhart native", patella.transformed(T), femur, repeats, 3))
     for edge in (1.0, 0.5, 0.25):
         patella, femur, _ = sphere_on_layer(edge, patch_radius_mm=28.0, layer_half_width_mm=28.0)
         rows.append(_timing_row(f"sphere-on-layer {edge} mm", patella, femur, repeats if edge > 0.3 else 3, 1))

@@ -163,12 +163,8 @@ def run(quick: bool = False) -> pd.DataFrame:
         return pd.DataFrame()
     repeats = 20 if quick else 200
     rows = []
-    knee = lenhart_knee()
-    if knee is None:
-        print("Lenhart knee: not found (pfdea.paths.knee_geometry_dir() is None); skipped")
-    else:
-        patella, femur, T = knee
-        rows.append(_pose_rows("Lenhart native", patella.transformed(T), femur, repeats, 1 if quick else 3))
+    patella, femur, T = lenhart_knee()
+    rows.append(_pose_rows("Lenhart native", patella.transformed(T), femur, repeats, 1 if quick else 3))
     edge = 1.0 if quick else 0.25
     patella_ph, femur_ph = phantom_case(edge)
     rows.append(_pose_rows(f"phantom {edge:g} mm, 30 deg", patella_ph, femur_ph, max(3, repeats // 10),
@@ -180,25 +176,24 @@ def run(quick: bool = False) -> pd.DataFrame:
     print(shown.to_string(index=False))
 
     traj_rows = []
-    if knee is not None:
-        patella, femur, _ = knee
-        poses, source = lenhart_trajectory(patella)
-        labels = np.where(patella.centers[:, 2] > np.median(patella.centers[:, 2]), "lateral", "medial")
-        for engine in ("embree", "exact"):
-            if engine == "exact" and quick:
-                continue
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", ContactWarning)
-                solve_trajectory(patella, femur, Material(), poses[:3], labels=labels, engine=engine)  # warm-up
-                best = min((solve_trajectory(patella, femur, Material(), poses, labels=labels, engine=engine)
-                            for _ in range(1 if engine == "exact" or quick else 3)), key=lambda t: t.seconds)
-            traj_rows.append({"case": f"Lenhart trajectory ({source})", "engine": engine, "frames": best.n_frames,
-                              "seconds": best.seconds, "frames_per_s": best.frames_per_second,
-                              "frames in contact": int((best.frames.n_faces > 0).sum()),
-                              "peak force_n": float(best.frames.force_n.max())})
-        print()
-        print("Whole trajectory, solve_trajectory with per-frame and per-facet summaries (best of runs)")
-        print(pd.DataFrame(traj_rows).round(3).to_string(index=False))
+    patella, femur = lenhart_knee()[:2]
+    poses, source = lenhart_trajectory(patella)
+    labels = np.where(patella.centers[:, 2] > np.median(patella.centers[:, 2]), "lateral", "medial")
+    for engine in ("embree", "exact"):
+        if engine == "exact" and quick:
+            continue
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ContactWarning)
+            solve_trajectory(patella, femur, Material(), poses[:3], labels=labels, engine=engine)  # warm-up
+            best = min((solve_trajectory(patella, femur, Material(), poses, labels=labels, engine=engine)
+                        for _ in range(1 if engine == "exact" or quick else 3)), key=lambda t: t.seconds)
+        traj_rows.append({"case": f"Lenhart trajectory ({source})", "engine": engine, "frames": best.n_frames,
+                          "seconds": best.seconds, "frames_per_s": best.frames_per_second,
+                          "frames in contact": int((best.frames.n_faces > 0).sum()),
+                          "peak force_n": float(best.frames.force_n.max())})
+    print()
+    print("Whole trajectory, solve_trajectory with per-frame and per-facet summaries (best of runs)")
+    print(pd.DataFrame(traj_rows).round(3).to_string(index=False))
     return pd.concat([table, pd.DataFrame(traj_rows)], ignore_index=True)
 
 
