@@ -17,28 +17,36 @@ syslibs:
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m pip install -q --no-compile -e '.[dev]'
 	@touch $(STAMP)
 
 # Synthetic phantom inputs (specimens + cohort) into data/raw; skipped when already there.
+# The specimens and the cohort are independent: they are written side by side, one process each.
 phantom: setup
-	$(VENV)/bin/pfdea phantom --out data/raw --skip-existing
-	$(VENV)/bin/pfdea phantom --cohort --out data/raw --skip-existing
+	$(VENV)/bin/pfdea phantom --out data/raw --skip-existing & \
+	  $(VENV)/bin/pfdea phantom --cohort --out data/raw --skip-existing; cohort=$$?; \
+	  wait $$! && exit $$cohort
 
 report: phantom
 	$(VENV)/bin/pfdea report
 
-# Two processes (pytest-xdist); notebooks stay whole on one worker (--dist loadfile), cells in order.
-XDIST ?= -n 2
+# Two processes (pytest-xdist), one run for the tests, the doctests and the notebooks, so that the
+# example phantom is written once (conftest.py) and the workers stay busy to the end. Work is dealt
+# out by file (--dist loadfile): each notebook's cells run in order on one worker, and each module's
+# fixtures are built once. Notebooks go first: they are the longest files.
+XDIST ?= -n 2 --dist loadfile
+PYTEST_ALL := $(VENV)/bin/pytest notebooks tests pfdea --doctest-modules $(NBVAL) -q -rs
 
+test: phantom
+	$(PYTEST_ALL) $(XDIST)
+
+# The parts on their own (each writes its own example phantom).
 test-unit: phantom
 	$(VENV)/bin/pytest tests -q -rs $(XDIST)
 	$(VENV)/bin/pytest --doctest-modules pfdea -q $(XDIST)
 
 test-notebooks: phantom
-	$(VENV)/bin/pytest $(NBVAL) notebooks -q $(XDIST) --dist loadfile
-
-test: test-unit test-notebooks
+	$(VENV)/bin/pytest $(NBVAL) notebooks -q $(XDIST)
 
 bench: setup
 	$(PY) -m pfdea.bench

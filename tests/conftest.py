@@ -3,13 +3,12 @@ import pytest
 
 
 @pytest.fixture(scope="session")
-def phantom_raw_2mm(tmp_path_factory):
-    """A raw-data folder holding phantom specimen 1 at a 2 mm edge (written once per test session)."""
-    from pfdea.synth.specimens import write_specimens
+def phantom_raw_2mm():
+    """A raw-data folder holding phantom specimen 1 at a 2 mm edge, no convergence meshes (written once
+    per run and shared by the worker processes; read-only)."""
+    from pfdea.synth.example import phantom_raw_dir
 
-    out = tmp_path_factory.mktemp("raw_2mm")
-    write_specimens(out, numbers=(1,), edge_mm=2.0)
-    return out
+    return phantom_raw_dir(2.0, numbers=(1,), convergence_edges=())
 
 
 def random_rigid(rng, max_translation=50.0):

@@ -18,13 +18,11 @@ POSITIONS = ["0_neutral", "15_ir5", "30_neutral", "0_varus5"]
 
 
 @pytest.fixture(scope="module")
-def raw2(tmp_path_factory):
-    """Phantom specimens 1 and 2 at a 3 mm edge (the agreement statistics need two specimens)."""
-    from pfdea.synth.specimens import write_specimens
+def raw2():
+    """Phantom specimens 1 and 2 at a 3 mm edge (the agreement statistics need two specimens): the example's."""
+    from pfdea.synth.example import example_raw_dir
 
-    out = tmp_path_factory.mktemp("raw_seating")
-    write_specimens(out, numbers=(1, 2), edge_mm=3.0, convergence_edges=())
-    return out
+    return example_raw_dir()
 
 
 @pytest.fixture(scope="module")

@@ -13,7 +13,8 @@ from pfdea.model import JointModel, load_position, posed_bodies, read_points
 
 @pytest.fixture(scope="module")
 def folder(tmp_path_factory):
-    return ph.write_specimens(tmp_path_factory.mktemp("spec"), seed=5, numbers=(1,), edge_mm=1.5)[0]
+    return ph.write_specimens(tmp_path_factory.mktemp("spec"), seed=5, numbers=(1,), edge_mm=1.5,
+                              convergence_edges=())[0]
 
 
 @pytest.fixture(scope="module")

@@ -7,6 +7,8 @@ import pytest
 from pfdea.synth import specimens as ph
 from pfdea.errors import InputError
 
+CONVERGENCE = (4.0, 2.0)
+
 
 @pytest.fixture(scope="module")
 def surfaces():
@@ -16,7 +18,8 @@ def surfaces():
 @pytest.fixture(scope="module")
 def written(tmp_path_factory):
     out = tmp_path_factory.mktemp("phantom")
-    return out, ph.write_specimens(out, seed=3, numbers=(1, 2), edge_mm=2.0)
+    # two convergence sizes, enough to check that the float64 PLY files are deterministic too
+    return out, ph.write_specimens(out, seed=3, numbers=(1, 2), edge_mm=2.0, convergence_edges=CONVERGENCE)
 
 
 def test_surfaces_closed_and_sized(surfaces):
@@ -125,7 +128,7 @@ def test_film_frame_properties():
 def test_written_layout_and_determinism(written, tmp_path):
     out, folders = written
     ph.simulate_experiments.cache_clear()   # recompute: the second write must not reuse the first
-    ph.write_specimens(tmp_path, seed=3, numbers=(2,), edge_mm=2.0)
+    ph.write_specimens(tmp_path, seed=3, numbers=(2,), edge_mm=2.0, convergence_edges=CONVERGENCE)
     files = sorted(p.relative_to(out) for p in (out / "specimens" / "specimen_2").rglob("*") if p.is_file())
     files2 = sorted(p.relative_to(tmp_path) for p in (tmp_path / "specimens" / "specimen_2").rglob("*") if p.is_file())
     assert len(files) > 50

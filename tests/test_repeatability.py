@@ -4,7 +4,6 @@ Independent references: numpy SDs of a hand-made table, a one-way ANOVA ICC writ
 poses a generated phantom was made with (specimen.json ``true_poses``), and the dissertation's own
 Tables 3.1-3.3 (pfdea.datasets).
 """
-import doctest
 import json
 import shutil
 
@@ -19,22 +18,16 @@ from pfdea.errors import InputError
 
 
 @pytest.fixture(scope="module")
-def specimen_dir(tmp_path_factory):
-    """A small phantom specimen 1 (3 mm cartilage mesh: the experiments do not depend on it)."""
-    from pfdea.synth.specimens import write_specimens
+def specimen_dir():
+    """A small phantom specimen 1 (3 mm cartilage mesh: the experiments do not depend on it): the example's."""
+    from pfdea.synth.example import example_specimen_dir
 
-    return write_specimens(tmp_path_factory.mktemp("raw"), numbers=(1,), edge_mm=3.0)[0]
+    return example_specimen_dir()
 
 
 @pytest.fixture(scope="module")
 def kinematics(specimen_dir):
     return rep.trial_kinematics(specimen_dir)
-
-
-def test_docstring_examples_run():
-    result = doctest.testmod(rep, optionflags=doctest.NORMALIZE_WHITESPACE | doctest.ELLIPSIS)
-    assert result.attempted >= 10
-    assert result.failed == 0
 
 
 # ------------------------------------------------------------------------- tables vs numpy

@@ -115,11 +115,9 @@ def position_pose(model, position: str, trial: int = 1) -> np.ndarray:
 
     Examples
     --------
-    >>> import tempfile
     >>> from pfdea.frames import is_rigid
-    >>> from pfdea.synth.specimens import write_specimens
-    >>> raw = tempfile.mkdtemp(); _ = write_specimens(raw, numbers=(1,), edge_mm=2.0)
-    >>> is_rigid(position_pose(load_specimen(raw), "0_neutral"))
+    >>> from pfdea.synth.example import example_raw_dir
+    >>> is_rigid(position_pose(load_specimen(example_raw_dir()), "0_neutral"))
     True
     """
     from pfdea.aims import validation

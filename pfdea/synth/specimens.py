@@ -211,24 +211,24 @@ def _loop_stack(point_fn, stack, edge_mm, dense=None):
     pts = point_fn(stack[:, None], t_dense[None, :])                # (L, m, 3)
     seg = np.linalg.norm(np.roll(pts, -1, axis=1) - pts, axis=2)    # (L, m)
     lengths = seg.sum(axis=1)
-    verts, params, ids, start = [], [], [], 0
-    for k, a in enumerate(stack):
+    # the loop parameters of every loop first, then one call of point_fn for all of them
+    params, mean_pole = [], {}
+    for k in range(len(stack)):
         n = int(np.ceil(lengths[k] / edge_mm))
         if lengths[k] < 1e-6 * max(lengths.max(), 1.0) or n < 3:
-            t = np.array([0.0])
-            p = point_fn(np.array([[a]]), t[None])[0]
+            params.append(np.array([0.0]))
             if lengths[k] >= 1e-6 * max(lengths.max(), 1.0):
-                p = pts[k].mean(axis=0, keepdims=True)
+                mean_pole[k] = pts[k].mean(axis=0, keepdims=True)
         else:
             n = max(n, 6)
             cum = np.r_[0.0, np.cumsum(seg[k])]
             s = np.arange(n) / n * lengths[k]
-            t = np.interp(s, cum, np.r_[t_dense, 1.0])
-            p = point_fn(np.full((1, n), a), t[None])[0]
-        verts.append(p)
-        params.append(t)
-        ids.append(np.arange(start, start + len(p)))
-        start += len(p)
+            params.append(np.interp(s, cum, np.r_[t_dense, 1.0]))
+    sizes = np.array([len(t) for t in params])
+    flat = point_fn(np.repeat(stack, sizes)[None], np.concatenate(params)[None])[0]
+    bounds = np.r_[0, np.cumsum(sizes)]
+    verts = [mean_pole.get(k, flat[bounds[k]:bounds[k + 1]]) for k in range(len(stack))]
+    ids = [np.arange(bounds[k], bounds[k + 1]) for k in range(len(stack))]
     faces = np.vstack([_stitch(ids[k], params[k], ids[k + 1], params[k + 1]) for k in range(len(stack) - 1)])
     mesh = trimesh.Trimesh(np.vstack(verts), faces, process=False)
     if mesh.volume < 0:
@@ -1187,9 +1187,11 @@ def write_specimens(out_dir, seed: int = 0, numbers=(1, 2), edge_mm: float = 1.0
     Examples
     --------
     >>> import tempfile
-    >>> d = write_specimens(tempfile.mkdtemp(), numbers=(2,), edge_mm=2.0)[0]
+    >>> d = write_specimens(tempfile.mkdtemp(), numbers=(2,), edge_mm=2.0, convergence_edges=(4.0,))[0]
     >>> sorted(p.name for p in d.glob("*.stl"))[:2]
     ['femur_bone.stl', 'femur_cartilage.stl']
+    >>> sorted(p.name for p in (d / "convergence" / "edge_4mm").iterdir())[:2]
+    ['femur_bone.ply', 'femur_cartilage.ply']
     """
     from pfdea.sensor import write_iscan
 
