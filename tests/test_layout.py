@@ -152,9 +152,11 @@ def test_pfdea_run_missing_folder_is_one_clear_line(tmp_path):
     assert run.stderr.strip().startswith("pfdea run:") and "raw data folder not found" in run.stderr
 
 
-def test_pfdea_run_skips_aims_without_inputs(tmp_path):
+def test_pfdea_run_skips_aims_without_inputs(tmp_path, monkeypatch):
     from pfdea.aims import study
 
+    # the published numbers need no inputs and are checked on their own (notebook 00, study's doctest)
+    monkeypatch.setattr(study, "published_numbers", lambda out_dir: {})
     raw = tmp_path / "raw"
     (raw / "cohort").mkdir(parents=True)        # cohort folder present but empty -> gait fails clearly
     lines = []
