@@ -560,6 +560,13 @@ def local_cluster(workers: int | None = None, **kwargs):
     127.0.0.1 only (scheduler, workers, and the HTTP/dashboard server on a free loopback port).
     ``workers`` defaults to the number of cores.
 
+    Its scheduler does not steal work. The trial tasks of a subject follow that subject's
+    registration onto the worker that loaded it (:func:`prepared_subject`); Dask cannot see that
+    cache, so stealing a trial task (a few ms) to an idle worker costs that worker a subject load
+    (about 1.5 s). Measured on the 11-subject phantom cohort with 2 workers: 12-13 loads and
+    12-13 s with stealing, 11 loads and 11.5 s without. On a cluster of your own, set
+    ``distributed.scheduler.work-stealing: false`` in the scheduler's configuration for the same.
+
     Examples
     --------
     >>> cluster = local_cluster(1)
@@ -567,6 +574,7 @@ def local_cluster(workers: int | None = None, **kwargs):
     True
     >>> cluster.close()
     """
+    import dask
     from distributed import LocalCluster
 
     n = (os.cpu_count() or 1) if workers is None else int(workers)
@@ -575,7 +583,8 @@ def local_cluster(workers: int | None = None, **kwargs):
     options = {"n_workers": n, "threads_per_worker": 1, "processes": True, "host": "127.0.0.1",
                "dashboard_address": "127.0.0.1:0", "silence_logs": 40}
     options.update(kwargs)
-    return LocalCluster(**options)
+    with dask.config.set({"distributed.scheduler.work-stealing": False}):     # read when the scheduler starts
+        return LocalCluster(**options)
 
 
 def _write_if_changed(path: Path, text: str) -> bool:

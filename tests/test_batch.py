@@ -97,6 +97,7 @@ def test_killed_worker_still_gives_the_complete_table(serial, cohort, tmp_path):
     try:
         pids = client.run(os.getpid)
         assert all(a.startswith("tcp://127.0.0.1:") for a in pids)       # local only
+        assert "stealing" not in cluster.scheduler.extensions             # trials stay with their subject
         box = {}
         runner = threading.Thread(target=lambda: box.update(res=batch.run_batch(
             cohort, tmp_path, client=client, ids=IDS, progress=False)))
