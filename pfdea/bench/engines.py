@@ -8,7 +8,14 @@ Printed in one run, so that every ratio compares timings of the same process on 
   0.25 mm edge (about 50k x 160k faces, specimen 1 at 30 degrees, neutral):
 
   - ``embree``: :func:`pfdea.contact.solve` as a user calls it (default ray method and engine);
-  - ``floor``: a bare ``RaycastingScene.cast_rays`` of the same rays (what the engine cannot beat);
+  - ``floor``: a bare ``RaycastingScene.cast_rays`` of the same rays, repeated back to back (what
+    the engine cannot beat);
+  - ``cast_in_solve``: the same bare cast timed inside ``embree`` (the solve's own call of it). Embree
+    casts on all cores through TBB, whose worker threads are still spinning when casts follow each
+    other at once but must be woken when other work ran in between, as in any solve: on the 2-core
+    machine this raised the bare cast from 0.145 to 0.21 ms on the Lenhart knee (6,052 rays; at the
+    phantom's 50k rays 3.25 against 3.30 ms), so ``floor`` is a floor that no caller doing anything
+    between casts reaches; both ratios are printed;
   - ``exact``: the same solve with the float64 reference engine (``engine="exact"``);
   - ``seed``: the dissertation's method (``method="seed"``);
   - ``trimesh``: trimesh's own intersector (``trimesh.ray.ray_triangle``) answering the same
@@ -58,6 +65,28 @@ def _floor(patella, femur):
     index = femur.ray_index("embree")
     rays = patella_rays(patella, femur)
     return lambda: index.cast(rays)
+
+
+def _cast_in_solve_ms(patella, femur, material, repeats: int) -> float:
+    """Median time (ms) of the bare cast as :func:`pfdea.contact.solve` makes it, timed inside the solve."""
+    index = femur.ray_index("embree")
+    cast, times = index.cast, []
+
+    def timed(rays32):
+        t0 = time.perf_counter()
+        out = cast(rays32)
+        times.append(time.perf_counter() - t0)
+        return out
+
+    index.cast = timed                   # an instance attribute: solve's call of index.cast lands here
+    try:
+        for _ in range(max(1, repeats) + 1):
+            solve(patella, femur, material)
+    finally:
+        del index.cast
+    if len(times) < 2:
+        raise RuntimeError("solve did not cast through the femur's Embree index: nothing was timed")
+    return 1e3 * float(np.median(times[1:]))
 
 
 def phantom_case(edge_mm: float = 0.25, flexion_deg: float = 30.0):
@@ -114,6 +143,7 @@ def _pose_rows(case, patella, femur, repeats, trimesh_repeats):
     times = {
         "embree": _median_ms(lambda: solve(patella, femur, material), repeats),
         "floor": _median_ms(_floor(patella, femur), repeats),
+        "cast_in_solve": _cast_in_solve_ms(patella, femur, material, repeats),
         "exact": _median_ms(lambda: solve(patella, femur, material, engine="exact"), max(1, repeats // 10)),
         "seed": _median_ms(lambda: solve(patella, femur, material, method="seed"), max(1, repeats // 10)),
     }
@@ -128,6 +158,7 @@ def _pose_rows(case, patella, femur, repeats, trimesh_repeats):
         "case": case, "patella_faces": patella.n_faces, "femur_faces": femur.n_faces,
         **{f"{k}_ms": v for k, v in times.items()},
         "embree/floor": times["embree"] / times["floor"],
+        "embree/cast_in_solve": times["embree"] / times["cast_in_solve"],
         "trimesh/embree": times["trimesh"] / times["embree"],
         "exact/embree": times["exact"] / times["embree"],
         "seed/embree": times["seed"] / times["embree"],
@@ -170,7 +201,8 @@ def run(quick: bool = False) -> pd.DataFrame:
     rows.append(_pose_rows(f"phantom {edge:g} mm, 30 deg", patella_ph, femur_ph, max(3, repeats // 10),
                            0 if quick else 1))
     table = pd.DataFrame(rows)
-    print("Time per pose (ms, median of repeats; floor = bare RaycastingScene.cast_rays of the same rays)")
+    print("Time per pose (ms, median of repeats; floor = bare RaycastingScene.cast_rays of the same rays back to "
+          "back; cast_in_solve = that cast timed inside the solve)")
     shown = table.round(4)
     shown["max|embree-exact| mm"] = table["max|embree-exact| mm"].map("{:.1e}".format)
     print(shown.to_string(index=False))
