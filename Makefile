@@ -13,11 +13,16 @@ setup: syslibs $(STAMP)
 syslibs:
 	@bash scripts/check_system_libs.sh
 
-# Re-installs only when pyproject.toml changed since the last install.
+# Re-installs only when pyproject.toml changed since the last install. pip byte-compiles what it
+# installs and compileall does the same for the editable pfdea: every process of a run (pytest
+# workers, notebook kernels, Dask workers) then loads compiled modules, even where
+# PYTHONDONTWRITEBYTECODE is set (without them each process compiled its imports again: 3 s -> 10 s).
+
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q --no-compile -e '.[dev]'
+	$(PY) -m pip install -q -e '.[dev]'
+	$(PY) -m compileall -q pfdea
 	@touch $(STAMP)
 
 # Synthetic phantom inputs (specimens + cohort) into data/raw; skipped when already there.
