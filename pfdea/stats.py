@@ -25,7 +25,6 @@ from typing import NamedTuple
 
 import numpy as np
 import pandas as pd
-import pingouin as pg
 from scipy import stats as sps
 
 from pfdea.errors import InputError
@@ -232,12 +231,15 @@ def _check_complete_crossing(df, rows: str, cols: str, what: str) -> None:
 
 @contextmanager
 def _pingouin_call():
-    """Run pingouin at full precision and quietly.
+    """Run pingouin at full precision and quietly; yields the module (imported here, on first use:
+    it costs about 0.9 s, which processes that never test, such as the batch workers, do not pay).
 
     pingouin rounds CI95 to 2 decimals by default: switched off here. Deprecation warnings that
     pingouin 0.7's own code triggers in newer pandas (not the caller's doing, and noise in the
     notebooks' stored outputs) are silenced; every other warning passes through.
     """
+    import pingouin as pg
+
     saved = dict(pg.options)
     for key in [k for k in pg.options if k.startswith("round.")]:
         del pg.options[key]
@@ -246,7 +248,7 @@ def _pingouin_call():
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", category=DeprecationWarning, module=r"pingouin(\.|$)")
             warnings.filterwarnings("ignore", category=FutureWarning, module=r"pingouin(\.|$)")
-            yield
+            yield pg
     finally:
         pg.options.clear()
         pg.options.update(saved)
@@ -334,7 +336,7 @@ def icc(df: pd.DataFrame, targets: str, raters: str, ratings: str, kind: str = "
             f"df[{ratings!r}]: every target's ratings are identical across raters (zero within-target "
             "variance): agreement is perfect but the ICC's F test and CI are undefined"
         )
-    with _pingouin_call(), np.errstate(divide="ignore", invalid="ignore"):
+    with _pingouin_call() as pg, np.errstate(divide="ignore", invalid="ignore"):
         table = pg.intraclass_corr(data=df, targets=targets, raters=raters, ratings=ratings)
     row = table.set_index("Type").loc[label]
     lower, upper = (float(v) for v in row["CI95"])
@@ -632,6 +634,8 @@ def cohens_d_samples(x, y) -> float:
     a, b = _as_vector(x, "x", min_n=2), _as_vector(y, "y", min_n=2)
     if np.ptp(a) == 0 and np.ptp(b) == 0:
         raise InputError("x, y: both samples are constant (zero pooled SD); Cohen's d is undefined")
+    import pingouin as pg
+
     return float(pg.compute_effsize(a, b, paired=False, eftype="cohen"))
 
 
@@ -859,7 +863,7 @@ def mixed_anova(df: pd.DataFrame, dv: str, within: str, between: str, subject: s
     (['group', 'time', 'Interaction'], [1, 4, 4], [6, 24, 24])
     """
     _check_mixed_design(df, dv, within, between, subject)
-    with _pingouin_call():
+    with _pingouin_call() as pg:
         return pg.mixed_anova(data=df, dv=dv, within=within, between=between, subject=subject)
 
 
@@ -914,7 +918,7 @@ def posthoc(
     if padjust not in PADJUST_METHODS:
         raise InputError(f"padjust: unknown method {padjust!r}; valid: {list(PADJUST_METHODS)}")
     _check_mixed_design(df, dv, within, between, subject)
-    with _pingouin_call():
+    with _pingouin_call() as pg:
         return pg.pairwise_tests(
             data=df, dv=dv, within=within, between=between, subject=subject, padjust=padjust
         )
