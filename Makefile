@@ -13,16 +13,16 @@ setup: syslibs $(STAMP)
 syslibs:
 	@bash scripts/check_system_libs.sh
 
-# Re-installs only when pyproject.toml changed since the last install. pip byte-compiles what it
-# installs and compileall does the same for the editable pfdea: every process of a run (pytest
-# workers, notebook kernels, Dask workers) then loads compiled modules, even where
-# PYTHONDONTWRITEBYTECODE is set (without them each process compiled its imports again: 3 s -> 10 s).
-
+# Re-installs only when pyproject.toml changed since the last install. Then everything installed
+# and the editable pfdea are byte-compiled, on all cores and without the packages' own test suites
+# (a quarter of the files; pip's own compile does them all on one core: 20 s against 12 s), so that
+# every process of a run (pytest workers, notebook kernels, Dask workers) loads compiled modules,
+# also where PYTHONDONTWRITEBYTECODE is set (else each one compiles its imports again: 3 s -> 10 s).
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q -e '.[dev]'
-	$(PY) -m compileall -q pfdea
+	$(PY) -m pip install -q --no-compile -e '.[dev]'
+	$(PY) -m compileall -q -j 0 -x '[/\\]tests?[/\\]' $$($(PY) -c 'import sysconfig; print(sysconfig.get_path("purelib"))') pfdea
 	@touch $(STAMP)
 
 # Synthetic phantom inputs (specimens + cohort) into data/raw; skipped when already there.
