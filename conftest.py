@@ -16,4 +16,9 @@ def pytest_configure(config):
         return
     folder = tempfile.mkdtemp(prefix="pfdea-example-run-")
     os.environ[SHARED_CACHE_VARIABLE] = folder
-    config.add_cleanup(lambda: (shutil.rmtree(folder, ignore_errors=True), os.environ.pop(SHARED_CACHE_VARIABLE, None)))
+
+    def remove():
+        shutil.rmtree(folder, ignore_errors=True)
+        os.environ.pop(SHARED_CACHE_VARIABLE, None)
+
+    config.add_cleanup(remove)

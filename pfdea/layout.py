@@ -75,6 +75,17 @@ def read_json(path) -> dict:
     return out
 
 
+def _read_csv(path: Path, missing: str | None = "required file is missing", **kwargs) -> pd.DataFrame:
+    """``pandas.read_csv(path, **kwargs)``; a missing file (message ``missing``; ``None``: left to the
+    reader) or one pandas cannot parse is an :class:`~pfdea.errors.InputError` naming the file."""
+    if missing is not None and not path.is_file():
+        raise InputError(f"{path}: {missing}")
+    try:
+        return pd.read_csv(path, **kwargs)
+    except Exception as err:
+        raise InputError(f"{path}: cannot read CSV ({err})") from err
+
+
 def find_mesh(folder, name: str, required: bool = True) -> Path | None:
     """The mesh file ``<folder>/<name>`` with one of :data:`MESH_SUFFIXES` (STL, PLY or OBJ).
 
@@ -108,12 +119,7 @@ def read_points(path) -> pd.DataFrame:
     (1, 5)
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: required file is missing")
-    try:
-        df = pd.read_csv(path)
-    except Exception as err:
-        raise InputError(f"{path}: cannot read CSV ({err})") from err
+    df = _read_csv(path)
     need = ["body", "face", "x", "y", "z"]
     if list(df.columns[:5]) != need and not set(need) <= set(df.columns):
         raise InputError(f"{path}: columns must be {need}, got {list(df.columns)}")
@@ -454,10 +460,7 @@ def read_subjects(cohort) -> pd.DataFrame:
     [['s04', 'control'], ['s07', 'control'], ['s03', 'oa'], ['s06', 'oa']]
     """
     path = cohort_dir(cohort) / "subjects.csv"
-    try:
-        table = pd.read_csv(path, dtype={"id": str})
-    except Exception as err:
-        raise InputError(f"{path}: cannot read CSV ({err})") from err
+    table = _read_csv(path, missing=None, dtype={"id": str})
     missing = [c for c in ("id", "group", "side") if c not in table.columns]
     if missing:
         raise InputError(f"{path}: missing columns {missing}")
@@ -524,12 +527,7 @@ def read_dsx_trial(path, max_translation_mm: float = 2000.0) -> dict:
     True
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: trial file not found")
-    try:
-        df = pd.read_csv(path)
-    except Exception as err:
-        raise InputError(f"{path}: cannot read CSV ({err})") from err
+    df = _read_csv(path, missing="trial file not found")
     missing = [c for c in ["frame", "body"] + _MATRIX_COLUMNS if c not in df.columns]
     if missing:
         raise InputError(f"{path}: missing columns {missing}")

@@ -245,31 +245,21 @@ def _split_value(text: str, where: str) -> tuple[str, str]:
     return parts[0], (parts[1].strip() if len(parts) > 1 else "")
 
 
-def _number_with_unit(text: str, where: str) -> tuple[float, str]:
-    """Split ``'0.127 cm'`` into (0.127, 'cm'); the unit is '' when absent."""
+def _number_with_unit(text: str, where: str, kind=float):
+    """Split ``'0.127 cm'`` into (0.127, 'cm'), the number parsed by ``kind`` (float or Decimal);
+    the unit is '' when absent."""
     number, unit = _split_value(text, where)
     try:
-        value = float(number)
-    except ValueError:
+        value = kind(number)
+    except (ValueError, InvalidOperation):
         raise InputError(f"{where}: {number!r} is not a number") from None
-    if not np.isfinite(value):
-        raise InputError(f"{where}: value {number!r} is not finite")
-    return value, unit
-
-
-def _decimal_with_unit(text: str, where: str) -> tuple[Decimal, str]:
-    number, unit = _split_value(text, where)
-    try:
-        value = Decimal(number)
-    except InvalidOperation:
-        raise InputError(f"{where}: {number!r} is not a number") from None
-    if not value.is_finite():
+    if not (value.is_finite() if isinstance(value, Decimal) else np.isfinite(value)):    # also sNaN
         raise InputError(f"{where}: value {number!r} is not finite")
     return value, unit
 
 
 def _length_mm(text: str, where: str) -> float:
-    value, unit = _decimal_with_unit(text, where)
+    value, unit = _number_with_unit(text, where, Decimal)
     if not unit:
         raise InputError(f"{where}: spacing {text!r} has no unit (mm, cm, m or in)")
     if _key(unit) not in LENGTH_UNITS_MM:
@@ -280,7 +270,7 @@ def _length_mm(text: str, where: str) -> float:
 
 
 def _area_mm2(text: str, where: str) -> float:
-    value, unit = _decimal_with_unit(text, where)
+    value, unit = _number_with_unit(text, where, Decimal)
     if not unit:
         raise InputError(f"{where}: sensel area {text!r} has no unit (mm2, cm2 or in2)")
     if _key(unit) not in AREA_UNITS_MM2:

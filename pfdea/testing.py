@@ -20,7 +20,7 @@ from pfdea.errors import InputError
 
 __all__ = [
     "sphere_on_layer", "sphere_reference", "cylinder_in_groove", "flat_on_flat", "lenhart_knee",
-    "trimesh_depth", "hex_lattice", "rect_grid", "sheet", "LENHART_TOUCH_TX_MM",
+    "trimesh_depth", "hex_lattice", "hex_lattice_points", "rect_grid", "sheet", "LENHART_TOUCH_TX_MM",
 ]
 
 #: Translation of the Lenhart patella along the femoral x axis (anterior) at which its articular
@@ -33,8 +33,16 @@ LENHART_NATIVE_OVERLAP_MM = 1.0
 
 # ------------------------------------------------------------------------------------------------
 # meshes of the analytic cases
-def hex_lattice(edge, half_width, angle_deg=0.0, offset=(0.0, 0.0)):
-    """Equilateral triangulation (edge ``edge``) of the square ``|x|, |y| <= half_width``."""
+def hex_lattice_points(edge, half_width, angle_deg=0.0, offset=(0.0, 0.0)):
+    """Points of the equilateral lattice (edge ``edge``, turned by ``angle_deg``, shifted by ``offset``)
+    inside the square ``|x|, |y| <= half_width``: the vertices of :func:`hex_lattice`.
+
+    Examples
+    --------
+    >>> pts = hex_lattice_points(1.0, 2.0)
+    >>> bool((np.abs(pts) <= 2.0).all()), pts.shape[1]
+    (True, 2)
+    """
     n = int(np.ceil(1.5 * half_width / edge)) + 2
     i, j = np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1), indexing="ij")
     x = (i + 0.5 * (j % 2)) * edge
@@ -42,7 +50,12 @@ def hex_lattice(edge, half_width, angle_deg=0.0, offset=(0.0, 0.0)):
     a = np.radians(angle_deg)
     pts = np.stack([np.cos(a) * x - np.sin(a) * y, np.sin(a) * x + np.cos(a) * y], axis=-1).reshape(-1, 2)
     pts = pts + np.asarray(offset)
-    pts = pts[(np.abs(pts) <= half_width).all(axis=1)]
+    return pts[(np.abs(pts) <= half_width).all(axis=1)]
+
+
+def hex_lattice(edge, half_width, angle_deg=0.0, offset=(0.0, 0.0)):
+    """Equilateral triangulation (edge ``edge``) of the square ``|x|, |y| <= half_width``."""
+    pts = hex_lattice_points(edge, half_width, angle_deg, offset)
     tri = Delaunay(pts).simplices
     e = np.linalg.norm(pts[tri] - pts[np.roll(tri, 1, axis=1)], axis=2)
     return pts, tri[(e < 1.01 * edge).all(axis=1)]

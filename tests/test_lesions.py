@@ -22,6 +22,7 @@ from pfdea.lesions import (
     lesion_table,
 )
 from pfdea.raycast import embree_available
+from pfdea.testing import hex_lattice_points
 
 K = Material().K          # cartilage aggregate modulus, E = 1, nu = 0.42
 EDGE = 0.5                # element size of the acceptance cases (mm)
@@ -33,22 +34,10 @@ ENGINES = ["exact"] + (["embree"] if embree_available() else [])
 
 # ------------------------------------------------------------------------------------------------
 # meshes
-def lattice(edge, half, angle_deg=0.0, offset=(0.0, 0.0)):
-    """Equilateral lattice points (edge ``edge``) in the square |u|, |v| <= half."""
-    n = int(np.ceil(1.5 * half / edge)) + 2
-    i, j = np.meshgrid(np.arange(-n, n + 1), np.arange(-n, n + 1), indexing="ij")
-    x = (i + 0.5 * (j % 2)) * edge
-    y = j * edge * np.sqrt(3.0) / 2.0
-    a = np.radians(angle_deg)
-    pts = np.stack([np.cos(a) * x - np.sin(a) * y, np.sin(a) * x + np.cos(a) * y], -1).reshape(-1, 2)
-    pts = pts + np.asarray(offset)
-    return pts[(np.abs(pts) <= half).all(axis=1)]
-
-
 def flat_mesh(edge, half, rings=(), angle_deg=0.0, offset=(0.0, 0.0)):
     """2-D triangulation of a square with the annuli ``rings`` = ((r_in, r_out), ...) removed; the
     circles get vertices of their own, so the holes are inscribed polygons of those circles."""
-    pts = lattice(edge, half, angle_deg, offset)
+    pts = hex_lattice_points(edge, half, angle_deg, offset)
     for radius in sorted({r for ring in rings for r in ring if r > 0}):
         pts = pts[np.abs(np.hypot(*pts.T) - radius) > 0.45 * edge]
         n = int(np.ceil(2 * np.pi * radius / edge))
@@ -91,7 +80,7 @@ def bone_plate(z, sign, edge=EDGE):
 def sphere_cap(R, depth, below, edge=EDGE, patch=19.0):
     """Sphere of radius R reaching ``depth`` past z = 0: from above (lowest point z = -depth,
     ``below=False``) or from below (highest point z = +depth, ``below=True``); normals outward."""
-    pts = lattice(edge, patch)
+    pts = hex_lattice_points(edge, patch)
     pts = pts[(pts ** 2).sum(1) <= patch * patch]
     tri = Delaunay(pts).simplices
     e = np.linalg.norm(pts[tri] - pts[np.roll(tri, 1, axis=1)], axis=2)
