@@ -1,7 +1,9 @@
-"""Tests of pfdea.datasets: the transcribed dissertation tables, checked line by line against the seed text."""
+"""Tests of pfdea.datasets: the transcribed dissertation tables, checked line by line against the seed text
+(its shipped excerpt, tests/data/dissertation_excerpts.txt)."""
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -13,6 +15,10 @@ from pfdea.datasets import (compare_reported, dissertation_table, lateral_medial
 from pfdea.errors import InputError
 from pfdea.paths import ROOT
 
+#: The lines of the dissertation's text the transcription is checked against, shipped verbatim
+#: (scripts/dissertation_excerpts.py writes them from the full text and checks them with --check).
+EXCERPTS = Path(__file__).parent / "data" / "dissertation_excerpts.txt"
+#: The full text, beside a development checkout only (never read by pfdea itself).
 SEED = ROOT.parent / "shared" / "seed" / "000_55bcc746232a363a.txt"
 
 EXPECTED_SHAPES = {
@@ -23,9 +29,14 @@ EXPECTED_SHAPES = {
 
 @pytest.fixture(scope="module")
 def seed_lines() -> list[str]:
-    if not SEED.exists():
-        pytest.skip("dissertation text not present")
-    return [" ".join(line.split()) for line in SEED.read_text(encoding="utf-8").splitlines()]
+    """The shipped excerpt of the text, whitespace-normalised; where the full text is here too, the
+    excerpt is first checked to be its lines, verbatim and in order."""
+    lines = EXCERPTS.read_text(encoding="utf-8").splitlines()
+    if SEED.exists():
+        full = iter(SEED.read_text(encoding="utf-8").splitlines())
+        missing = [line for line in lines if not any(line == other for other in full)]
+        assert not missing, f"{EXCERPTS}: lines not in {SEED} (in order): {missing[:3]}"
+    return [" ".join(line.split()) for line in lines]
 
 
 def table_block(lines: list[str], title: str, length: int = 80) -> list[str]:
