@@ -709,15 +709,29 @@ _ROWS_PER_PRODUCT = 8192
 
 
 def _pose_rays(X, B, out=None):
-    """``X @ B`` of the (n, 7) ray rows and a (7, 6) pose block, in blocks of rows.
+    """``X @ B`` of the (n, 7) ray rows and a (7, 6) pose block, in double precision, in blocks of rows.
 
-    Computed in double precision and rounded once to the float32 rays Embree takes.
+    Rounded once to float32 for Embree (:func:`patella_rays`); the double-precision rays are the
+    ones the refinement intersects (:func:`_exact_rays`).
     """
     n = len(X)
-    out = np.empty((n, 6), dtype=np.float32) if out is None else out
+    out = np.empty((n, 6)) if out is None else out
     for a in range(0, n, _ROWS_PER_PRODUCT):
-        out[a:a + _ROWS_PER_PRODUCT] = X[a:a + _ROWS_PER_PRODUCT] @ B
+        np.matmul(X[a:a + _ROWS_PER_PRODUCT], B, out=out[a:a + _ROWS_PER_PRODUCT])
     return out
+
+
+def _exact_rays(rays64, backoff: float):
+    """``exact_rays(rows) -> (origins, directions)`` in float64 of the rays ``rays64`` (n, 6).
+
+    ``rays64`` start ``backoff`` behind their true origins (:func:`_pose_block`): the origins are
+    moved forward again, so that the refinement measures from the face centres.
+    """
+    def exact_rays(rows):
+        r = rays64[rows]
+        d = r[:, 3:]
+        return r[:, :3] + backoff * d, d
+    return exact_rays
 
 
 def patella_rays(patella: Cartilage, femur: Cartilage) -> np.ndarray:
@@ -736,7 +750,8 @@ def patella_rays(patella: Cartilage, femur: Cartilage) -> np.ndarray:
     """
     _check_bodies(patella, femur, Material())
     index = femur.ray_index("embree")
-    return _pose_rays(patella._ray_rows(), _pose_block(_relative_pose(patella, femur), index.backoff))
+    rays64 = _pose_rays(patella._ray_rows(), _pose_block(_relative_pose(patella, femur), index.backoff))
+    return rays64.astype(np.float32)
 
 
 def _ray_hits(patella: Cartilage, femur: Cartilage, M, search: float, hit_rule: str, engine: str):
@@ -745,15 +760,13 @@ def _ray_hits(patella: Cartilage, femur: Cartilage, M, search: float, hit_rule: 
     Returns ``rows, t, face, n_dot`` (``n_dot = n_p . n_f`` at the hit) for the rays that hit.
     """
     index = femur._ray_index(engine)
+    if engine == "embree":
+        rays64 = _pose_rays(patella._ray_rows(), _pose_block(M, index.backoff))
+        rows, t, face, _, nd = index.hits(rays64.astype(np.float32), search, _exact_rays(rays64, index.backoff),
+                                          "against_ray" if hit_rule == "facing" else None)
+        return rows, t, face, -nd
     R, tt = M[:3, :3], M[:3, 3]
     c_root, n_root = patella._root._root_centers, patella._root._root_normals
-    if engine == "embree":
-        def exact_rays(rows):
-            return c_root[rows] @ R.T + tt, n_root[rows] @ -R.T
-
-        rays = _pose_rays(patella._ray_rows(), _pose_block(M, index.backoff))
-        rows, t, face, _, nd = index.hits(rays, search, exact_rays, "against_ray" if hit_rule == "facing" else None)
-        return rows, t, face, -nd
     origins, dirs = c_root @ R.T + tt, n_root @ -R.T
     t, face = first_hits(index, origins, dirs, search, facing_normals=-dirs if hit_rule == "facing" else None)
     rows = np.flatnonzero(np.isfinite(t))
@@ -1159,7 +1172,6 @@ def _embree_batches(patella, femur, Ms, settings, progress_bar):
     """Sparse springs of every frame, Embree rays cast for many frames at a time."""
     index = femur._ray_index("embree")
     X = patella._ray_rows()
-    c_root, n_root = patella._root._root_centers, patella._root._root_normals
     n = patella.n_faces
     per = max(1, _RAYS_PER_BATCH // n)
     search = BEYOND_SEARCH_FACTOR * settings["max_depth"]
@@ -1167,17 +1179,11 @@ def _embree_batches(patella, femur, Ms, settings, progress_bar):
     out = []
     for k0 in range(0, len(Ms), per):
         Mk = Ms[k0:k0 + per]
-        rays = np.empty((len(Mk) * n, 6), dtype=np.float32)
+        rays64 = np.empty((len(Mk) * n, 6))
         for j, M in enumerate(Mk):
-            _pose_rays(X, _pose_block(M, index.backoff), out=rays[j * n:(j + 1) * n])
-
-        def exact_rays(rows, Mk=Mk):
-            f, r = np.divmod(rows, n)
-            R = Mk[f, :3, :3]
-            return (np.einsum("mij,mj->mi", R, c_root[r]) + Mk[f, :3, 3],
-                    -np.einsum("mij,mj->mi", R, n_root[r]))
-
-        rows, t, face, _, nd = index.hits(rays, search, exact_rays, facing)
+            _pose_rays(X, _pose_block(M, index.backoff), out=rays64[j * n:(j + 1) * n])
+        rows, t, face, _, nd = index.hits(rays64.astype(np.float32), search, _exact_rays(rays64, index.backoff),
+                                          facing)
         n_dot = -nd
         f, r = np.divmod(rows, n)
         out.append((f + k0, r, t, face, n_dot))

@@ -28,6 +28,7 @@ optionally among the triangles facing a given vector only (the others are passed
 from __future__ import annotations
 
 import functools
+import itertools
 import weakref
 from dataclasses import dataclass
 
@@ -236,8 +237,9 @@ def import_open3d():
     return open3d
 
 
+@functools.lru_cache(maxsize=1)
 def _open3d():
-    """``(open3d.core, open3d.t.geometry)`` or ``None`` when Open3D's raycasting does not import."""
+    """``(open3d.core, open3d.t.geometry)`` or ``None`` when Open3D's raycasting does not import (asked once)."""
     try:
         import_open3d()
         import open3d.core as o3c
@@ -553,8 +555,8 @@ def _build_triangle_index(mesh: trimesh.Trimesh):
 def _ball_pairs(tree: cKDTree, centres: np.ndarray, radii) -> tuple[np.ndarray, np.ndarray]:
     """All (query, triangle) pairs whose centroid lies within ``radii`` of the query centre."""
     balls = tree.query_ball_point(centres, radii, return_sorted=False)
-    counts = np.fromiter((len(x) for x in balls), dtype=np.int64, count=len(centres))
-    cand = np.fromiter((i for x in balls for i in x), dtype=np.int64, count=int(counts.sum()))
+    counts = np.fromiter(map(len, balls), dtype=np.int64, count=len(centres))
+    cand = np.fromiter(itertools.chain.from_iterable(balls), dtype=np.int64, count=int(counts.sum()))
     return np.repeat(np.arange(len(centres)), counts), cand
 
 
