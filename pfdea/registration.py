@@ -147,7 +147,7 @@ def _sample(model, n_samples: int, seed: int):
 
 def surface_distances(points, fixed) -> np.ndarray:
     """Unsigned distance (mm) from each point to a fixed model: exact point-to-triangle distance
-    for a mesh (``trimesh.proximity.closest_point``), nearest-point distance for a point array.
+    for a mesh (:func:`pfdea.raycast.closest_point_on_surface`), nearest-point distance for a point array.
 
     Examples
     --------
@@ -159,7 +159,9 @@ def surface_distances(points, fixed) -> np.ndarray:
     p = _checks.points(points, "surface_distances(points)")
     fixed = _check_model(fixed, "surface_distances(fixed)")
     if isinstance(fixed, trimesh.Trimesh):
-        return np.asarray(trimesh.proximity.closest_point(fixed, p)[1], dtype=float)
+        from pfdea.raycast import closest_point_on_surface
+
+        return closest_point_on_surface(fixed, p)[1]
     from scipy.spatial import cKDTree
 
     return cKDTree(fixed).query(p)[0]

@@ -72,6 +72,41 @@ def test_load_metres_merges_vertices_and_leaves_file_alone(tmp_path):
     assert (np.einsum("ij,ij->i", mesh.face_normals, mesh.triangles_center) > 0).all()
 
 
+def test_load_merges_vertices_as_matlab_unique_rows(tmp_path):
+    """Vertex merging equals MATLAB ``unique(v, 'rows')`` by numpy.unique, kept in first-seen order.
+
+    A float32 triangle soup whose faces share corners, some written as -0.0 and some as 0.0 (equal:
+    one vertex), as a binary STL written by hand; the reference is numpy.unique(axis=0) here.
+    """
+    rng = np.random.default_rng(7)
+    grid = np.stack(np.meshgrid(*[np.arange(-3, 4)] * 3, indexing="ij"), axis=-1).reshape(-1, 3)
+    corners = grid[rng.choice(len(grid), 30, replace=False)].astype(np.float32) * np.float32(2.5)
+    corners[0] = 0.0
+    corners = np.vstack([corners, -corners[:1]])                     # corner 30: -0.0, the same vertex as 0
+    triples = np.unique(np.sort(rng.integers(0, 30, size=(400, 3)), axis=1), axis=0)
+    triples = triples[(triples[:, 0] < triples[:, 1]) & (triples[:, 1] < triples[:, 2])]
+    rng.shuffle(triples)
+    triples[(triples == 0) & (rng.random(triples.shape) < 0.5)] = 30
+    tri = corners[triples]
+    tri = tri[np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1) > 0]
+    path = tmp_path / "soup.stl"
+    with open(path, "wb") as out:
+        out.write(b"\0" * 80 + struct.pack("<I", len(tri)))
+        for t in tri:
+            out.write(struct.pack("<12fH", 0.0, 0.0, 0.0, *t.ravel().tolist(), 0))
+    mesh, rep = load(path, anatomy=None, return_report=True)
+    soup = tri.reshape(-1, 3).astype(np.float64)
+    assert np.signbit(soup).any()
+    _, first, inverse = np.unique(soup, axis=0, return_index=True, return_inverse=True)
+    order = np.argsort(first, kind="stable")
+    rank = np.empty_like(order)
+    rank[order] = np.arange(len(order))
+    assert len(mesh.faces) == len(tri) and rep.n_vertices_read == len(soup)
+    np.testing.assert_array_equal(mesh.vertices, soup[first[order]])
+    assert np.array_equal(np.signbit(mesh.vertices), np.signbit(soup[first[order]]))   # first row's sign kept
+    np.testing.assert_array_equal(mesh.faces, rank[inverse.reshape(-1)].reshape(-1, 3))
+
+
 @pytest.mark.parametrize("suffix", [".ply", ".obj"])
 def test_load_ply_and_obj(tmp_path, suffix):
     box = trimesh.creation.box(extents=(10.0, 20.0, 30.0))

@@ -277,10 +277,8 @@ def lab_poses(subject: CohortSubject, T_ct_mr: dict, percents=TIME_POINTS_PCT) -
 
     Examples
     --------
-    >>> import tempfile, numpy as np
-    >>> from pfdea.synth.cohort import write_cohort
-    >>> from pfdea.aims.gait import read_phantom_truth
-    >>> d = write_cohort(tempfile.mkdtemp(), ids=["s04"])
+    >>> from pfdea.synth.example import example_cohort_dir
+    >>> d = example_cohort_dir()
     >>> s = load_subject(d, "s04", "control", "R")
     >>> poses = lab_poses(s, read_phantom_truth(d)["s04"])
     >>> len(poses), poses[0]["time_pct"], poses[-1]["time_pct"]
