@@ -6,24 +6,34 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.pfdea-installed
 NBVAL := --nbval --nbval-current-env --nbval-sanitize-with tests/nbval_sanitize.cfg
 
-.PHONY: setup syslibs phantom report test test-unit test-notebooks bench clean
+.PHONY: setup syslibs lab phantom report test test-unit test-notebooks bench clean
 
 setup: syslibs $(STAMP)
 
 syslibs:
 	@bash scripts/check_system_libs.sh
 
-# Re-installs only when pyproject.toml changed since the last install. Then everything installed
-# and the editable pfdea are byte-compiled, on all cores and without the packages' own test suites
-# (a quarter of the files; pip's own compile does them all on one core: 20 s against 12 s), so that
-# every process of a run (pytest workers, notebook kernels, Dask workers) loads compiled modules,
-# also where PYTHONDONTWRITEBYTECODE is set (else each one compiles its imports again: 3 s -> 10 s).
+# Re-installs only when pyproject.toml changed since the last install (pip first updates itself:
+# pip 23.2 took 43 s for this install, pip 26.3 25 s).  pip does not byte-compile
+# (its compile does all 10,000 installed files on one core, 20 s); each module is compiled the first
+# time a process of a run imports it, and written beside it for every later process (see below).
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q --no-compile -e '.[dev]'
-	$(PY) -m compileall -q -j 0 -x '[/\\]tests?[/\\]' $$($(PY) -c 'import sysconfig; print(sysconfig.get_path("purelib"))') pfdea
 	@touch $(STAMP)
+
+# The processes that make starts (pfdea, pytest and its workers, notebook kernels, Dask workers)
+# write the bytecode of what they import, into .venv and the checkout's __pycache__ folders (git
+# ignores them), also where the environment sets PYTHONDONTWRITEBYTECODE: without it each process
+# compiles its imports again (3 s -> 10 s a process).  About a third of the installed modules are
+# ever imported, so this is cheaper than compiling them all at install (12 s on two cores).
+unexport PYTHONDONTWRITEBYTECODE
+
+# JupyterLab, to step through the notebooks (README); not needed to run or test the study.
+lab: setup
+	$(PY) -m pip install -q -e '.[dev,lab]'
+	$(VENV)/bin/jupyter lab notebooks/
 
 # Synthetic phantom inputs (specimens + cohort) into data/raw; skipped when already there.
 # The specimens and the cohort are independent: they are written side by side, one process each.
