@@ -795,8 +795,8 @@ def _nearest_vertex_fallback(points, femur: Cartilage, max_depth: float):
     Vertices farther than ``max_depth`` + the longest femoral edge are not searched (-1): any
     spring from them is at least ``max_depth`` long and fails the seed's distance test anyway.
     """
-    tri = femur._root_triangles
-    longest = float(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max())
+    longest = femur._root_cache("longest_edge", lambda root: float(
+        np.linalg.norm(root._root_triangles - np.roll(root._root_triangles, 1, axis=1), axis=2).max()))
     n_v = len(femur._root_vertices)
     _, vid = femur._vertex_tree().query(points, k=1, distance_upper_bound=max_depth + longest)
     found = vid < n_v

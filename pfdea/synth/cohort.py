@@ -58,6 +58,7 @@ import trimesh
 from scipy.spatial.transform import Rotation
 
 from pfdea import frames as _frames
+from pfdea.raycast import closest_point_on_surface
 from pfdea.synth import specimens as _phantom
 from pfdea.errors import InputError
 
@@ -398,7 +399,7 @@ def _segmentation_noise(mesh: trimesh.Trimesh, rms_mm: float, rng) -> trimesh.Tr
 
 
 def _closest(mesh: trimesh.Trimesh, points) -> np.ndarray:
-    return trimesh.proximity.closest_point(mesh, np.asarray(points, float))[0]
+    return closest_point_on_surface(mesh, np.asarray(points, float))[0]
 
 
 def _ray_surface(mesh: trimesh.Trimesh, origin, direction) -> np.ndarray:
