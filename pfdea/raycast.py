@@ -599,12 +599,24 @@ def _point_triangle_sq(p, t):
 
 
 def _reduce_min(owner: np.ndarray, value: np.ndarray, n: int) -> np.ndarray:
-    """Index (into ``owner``/``value``) of the smallest value per owner; -1 where an owner has none."""
+    """Index (into ``owner``/``value``) of the smallest value per owner; -1 where an owner has none.
+
+    Ties go to the first index.  ``owner`` grouped in non-decreasing order (as the candidate pairs
+    come): one pass of segment minima; otherwise a sort.
+    """
     pick = np.full(n, -1, dtype=np.int64)
     if len(owner) == 0:
         return pick
-    order = np.lexsort((value, owner))
-    first = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]
+    if (owner[1:] < owner[:-1]).any():
+        order = np.lexsort((value, owner))
+        first = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]
+        pick[owner[first]] = first
+        return pick
+    starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
+    lowest = np.fmin.reduceat(value, starts)
+    at_lowest = np.flatnonzero(value == np.repeat(lowest, np.diff(np.r_[starts, len(owner)])))
+    group = owner[at_lowest]
+    first = at_lowest[np.r_[True, group[1:] != group[:-1]]]
     pick[owner[first]] = first
     return pick
 
@@ -650,10 +662,27 @@ def closest_point_on_surface(mesh: trimesh.Trimesh, points, k: int = 4):
     mesh = _checks.mesh(mesh, "mesh")
     points = _check_points(points, "points")
     ix = _triangle_index(mesh)
+    kk = max(1, min(int(k), len(ix["radius"])))
+    closest = np.empty((len(points), 3))
+    distance = np.empty(len(points))
+    triangle = np.empty(len(points), dtype=np.int64)
+    # blocks of points: each point's answer depends on its own candidates only, and a block's
+    # candidate pairs stay in cache (0.25 mm phantom femur, 315k points x 29 pairs: 6.2 s at once, 2.7 s)
+    for a in range(0, len(points), _POINTS_PER_BLOCK):
+        b = slice(a, a + _POINTS_PER_BLOCK)
+        closest[b], distance[b], triangle[b] = _closest_block(ix, points[b], kk)
+    return closest, distance, triangle
+
+
+#: Query points per block of :func:`closest_point_on_surface`.
+_POINTS_PER_BLOCK = 1024
+
+
+def _closest_block(ix, points, kk):
+    """:func:`closest_point_on_surface` of one block of points (``ix``: :func:`_triangle_index`)."""
     soa, tree = ix["soa"], ix["tree"]
     n_pts = len(points)
     pts = np.ascontiguousarray(points.T)
-    kk = max(1, min(int(k), len(ix["radius"])))
     _, idx = tree.query(points, k=kk)
     idx = idx.reshape(n_pts, kk)
     owner0 = np.repeat(np.arange(n_pts), kk)
