@@ -397,12 +397,20 @@ def contact_wrench(result: ContactResult, center) -> tuple[np.ndarray, np.ndarra
         raise InputError(f"result: expected a pfdea.contact.ContactResult, got {type(result).__name__}")
     c = _vector(center, "center")
     f = -(result.stress * result.areas)[:, None] * result.normals
-    return f.sum(axis=0), np.cross(result.centers - c, f).sum(axis=0)
+    return f.sum(axis=0), _cross(result.centers - c, f).sum(axis=0)
 
 
 # ------------------------------------------------------------------------------- the solver
 def _skew(a):
     return np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]])
+
+
+def _cross(a, b):
+    """``numpy.cross`` of 3-vectors (one or rows, broadcast): the same products and differences,
+    without its axis handling (which is most of its time on the few vectors of a seating step)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _left_jacobian(w):
@@ -504,11 +512,11 @@ class _Seater:
             f = ld.force_n * u
             a = Rp @ ld.point + tp - o
             F += f
-            M += np.cross(a, f)
+            M += _cross(a, f)
             if with_jacobian:
                 if turns:                      # the force turns with the patella: rotates the moment
                     dF_dw -= _skew(f)
-                    dM_dw -= _skew(np.cross(a, f))
+                    dM_dw -= _skew(_cross(a, f))
                 else:                          # fixed force, moving point: (w x a) x f
                     dM_dw += _skew(f) @ _skew(a)
         length = np.nan
@@ -522,7 +530,7 @@ class _Seater:
             f = T * u
             a = P - o
             F += f
-            M += np.cross(a, f)
+            M += _cross(a, f)
             if with_jacobian:
                 dP_dw = -_skew(a)                                   # dP = v + w x a
                 df_dP = -T * (np.eye(3) - np.outer(u, u)) / length
@@ -530,7 +538,7 @@ class _Seater:
                 dF_dw += df_dP @ dP_dw
                 dM_dv += _skew(a) @ df_dP
                 dM_dw += _skew(f) @ _skew(a) + _skew(a) @ df_dP @ dP_dw
-                dF_dT, dM_dT = u, np.cross(a, u)
+                dF_dT, dM_dT = u, _cross(a, u)
                 dL_dv, dL_dw = -u, -u @ dP_dw
         if not with_jacobian:
             return F, M, length
@@ -600,9 +608,9 @@ class _Seater:
             / (d + eps - np.maximum(d - eps, 0.0))
         hit = c - d[:, None] * n_p
         Gv = n_f / s[:, None]
-        Gw = np.cross(hit - o, n_f) / s[:, None]
+        Gw = _cross(hit - o, n_f) / s[:, None]
         wk = (A * k)[:, None]
-        arm = np.cross(c - o, n_p)
+        arm = _cross(c - o, n_p)
         J[:3, :3] = -(wk * n_p).T @ Gv
         J[:3, 3:] += -(wk * n_p).T @ Gw
         J[3:, :3] = -(wk * arm).T @ Gv
