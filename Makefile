@@ -30,10 +30,12 @@ $(STAMP): pyproject.toml
 # ever imported, so this is cheaper than compiling them all at install (12 s on two cores).
 unexport PYTHONDONTWRITEBYTECODE
 
-# JupyterLab, to step through the notebooks (README); not needed to run or test the study.
+# JupyterLab, to step through the notebooks (README); not needed to run or test the study.  It
+# listens on localhost only.  LAB_ARGS go to `jupyter lab` (e.g. --no-browser, or --allow-root).
+LAB_ARGS ?=
 lab: setup
 	$(PY) -m pip install -q -e '.[dev,lab]'
-	$(VENV)/bin/jupyter lab notebooks/
+	$(VENV)/bin/jupyter lab notebooks/ $(LAB_ARGS)
 
 # Synthetic phantom inputs (specimens + cohort) into data/raw; skipped when already there.
 # The specimens and the cohort are independent: they are written side by side, one process each.
