@@ -45,7 +45,7 @@ from pfdea.contact import (
     solve_trajectory,
 )
 
-__all__ = ["run", "lenhart_trajectory", "phantom_case"]
+__all__ = ["run", "pose_row", "cast_in_solve_ms", "lenhart_trajectory", "phantom_case"]
 
 
 def _median_ms(fn, repeats: int, warm_up: bool = True) -> float:
@@ -67,8 +67,17 @@ def _floor(patella, femur):
     return lambda: index.cast(rays)
 
 
-def _cast_in_solve_ms(patella, femur, material, repeats: int) -> float:
-    """Median time (ms) of the bare cast as :func:`pfdea.contact.solve` makes it, timed inside the solve."""
+def cast_in_solve_ms(patella, femur, material, repeats: int) -> float:
+    """Median time (ms) of the bare cast as :func:`pfdea.contact.solve` makes it, timed inside the solve.
+
+    ``femur``'s Embree index times its own ``cast`` during ``repeats + 1`` solves (the first is left
+    out); the hook is removed afterwards.
+
+    Raises
+    ------
+    RuntimeError
+        When the solves did not cast through that index (nothing was timed).
+    """
     index = femur.ray_index("embree")
     cast, times = index.cast, []
 
@@ -132,7 +141,27 @@ def lenhart_trajectory(patella):
         return T, f"synthetic press in and out ({type(err).__name__}: {err})"
 
 
-def _pose_rows(case, patella, femur, repeats, trimesh_repeats):
+def pose_row(case, patella, femur, repeats, trimesh_repeats) -> dict:
+    """One row of the per-pose table: every method timed on ``patella`` (posed) against ``femur``.
+
+    Parameters
+    ----------
+    case : str
+        The row's name.
+    patella, femur : pfdea.contact.Cartilage
+        Posed in one frame.
+    repeats : int
+        Timed calls of the Embree solve and the bare cast (a tenth of them, at least one, for
+        the exact engine and the seed method).
+    trimesh_repeats : int
+        Timed calls of trimesh's intersector (0: not timed, NaN).
+
+    Returns
+    -------
+    dict
+        The timings (``*_ms``), their ratios, the engines' agreement (largest depth difference,
+        faces whose contact differs), the contact faces, area and force.
+    """
     from trimesh.ray.ray_triangle import RayMeshIntersector
 
     from pfdea.testing import trimesh_depth
@@ -143,7 +172,7 @@ def _pose_rows(case, patella, femur, repeats, trimesh_repeats):
     times = {
         "embree": _median_ms(lambda: solve(patella, femur, material), repeats),
         "floor": _median_ms(_floor(patella, femur), repeats),
-        "cast_in_solve": _cast_in_solve_ms(patella, femur, material, repeats),
+        "cast_in_solve": cast_in_solve_ms(patella, femur, material, repeats),
         "exact": _median_ms(lambda: solve(patella, femur, material, engine="exact"), max(1, repeats // 10)),
         "seed": _median_ms(lambda: solve(patella, femur, material, method="seed"), max(1, repeats // 10)),
     }
@@ -195,10 +224,10 @@ def run(quick: bool = False) -> pd.DataFrame:
     repeats = 20 if quick else 200
     rows = []
     patella, femur, T = lenhart_knee()
-    rows.append(_pose_rows("Lenhart native", patella.transformed(T), femur, repeats, 1 if quick else 3))
+    rows.append(pose_row("Lenhart native", patella.transformed(T), femur, repeats, 1 if quick else 3))
     edge = 1.0 if quick else 0.25
     patella_ph, femur_ph = phantom_case(edge)
-    rows.append(_pose_rows(f"phantom {edge:g} mm, 30 deg", patella_ph, femur_ph, max(3, repeats // 10),
+    rows.append(pose_row(f"phantom {edge:g} mm, 30 deg", patella_ph, femur_ph, max(3, repeats // 10),
                            0 if quick else 1))
     table = pd.DataFrame(rows)
     print("Time per pose (ms, median of repeats; floor = bare RaycastingScene.cast_rays of the same rays back to "
