@@ -17,7 +17,8 @@ def _cmd_phantom(args) -> int:
             return 0
         from pfdea.synth.cohort import write_cohort
         extra = {"n_subjects": args.n_subjects} if args.n_subjects is not None else {}
-        write_cohort(out, seed=args.seed, **extra) if args.seed is not None else write_cohort(out, **extra)
+        seed = {"seed": args.seed} if args.seed is not None else {}
+        _into_place(out, "cohort", lambda parent: write_cohort(parent, **seed, **extra))
     else:
         if args.n_subjects is not None:
             print("pfdea phantom: --n-subjects needs --cohort", file=sys.stderr)
@@ -27,9 +28,39 @@ def _cmd_phantom(args) -> int:
             print(f"{target} exists; skipped (delete it to regenerate)")
             return 0
         from pfdea.synth.specimens import write_specimens
-        write_specimens(out, seed=args.seed) if args.seed is not None else write_specimens(out)
+        seed = {"seed": args.seed} if args.seed is not None else {}
+        _into_place(out, "specimens", lambda parent: write_specimens(parent, **seed))
     print(f"wrote synthetic phantom data to {target}")
     return 0
+
+
+def _into_place(out: Path, part: str, write) -> Path:
+    """``out/<part>``, written by ``write(parent)`` (which writes ``parent/<part>``).
+
+    A new folder appears only complete: it is written into the hidden sibling
+    ``out/.<part>.partial-<pid>`` and renamed into place at the end, so an interrupted run leaves
+    nothing that ``--skip-existing`` would take for data (an error or Ctrl-C removes the partial
+    folder; a killed process leaves it hidden, and the next run says so).  Over an existing
+    folder the files are rewritten in place, as before; other files in it are left alone.
+    """
+    import os
+    import shutil
+
+    target = out / part
+    if target.exists():
+        write(out)
+        return target
+    out.mkdir(parents=True, exist_ok=True)
+    for leftover in sorted(out.glob(f".{part}.partial-*")):
+        print(f"pfdea phantom: {leftover} is left from an interrupted run (safe to delete)", file=sys.stderr)
+    staging = out / f".{part}.partial-{os.getpid()}"
+    shutil.rmtree(staging, ignore_errors=True)
+    try:
+        write(staging)
+        os.rename(staging / part, target)
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
+    return target
 
 
 def _cmd_report(args) -> int:

@@ -26,6 +26,43 @@ def test_phantom_skip_existing(tmp_path, capsys):
     assert "skipped" in capsys.readouterr().out
 
 
+def _fake_specimens(files):
+    """A stand-in for write_specimens that writes ``files`` (names) and records where."""
+    calls = []
+
+    def write(parent, **kwargs):
+        calls.append(parent)
+        for i, name in enumerate(files):
+            if name is None:
+                raise KeyboardInterrupt            # as if Ctrl-C arrived half way
+            (parent / "specimens" / "specimen_1").mkdir(parents=True, exist_ok=True)
+            (parent / "specimens" / "specimen_1" / name).write_text(str(i))
+    return write, calls
+
+
+def test_phantom_folder_appears_only_complete(tmp_path, monkeypatch, capsys):
+    from pfdea.synth import specimens
+
+    write, calls = _fake_specimens(["specimen.json", None, "femur_bone.stl"])
+    monkeypatch.setattr(specimens, "write_specimens", write)
+    with pytest.raises(KeyboardInterrupt):
+        cli.main(["phantom", "--out", str(tmp_path), "--skip-existing"])
+    assert sorted(p.name for p in tmp_path.iterdir()) == []              # nothing half-written, no staging left
+    assert calls[0].name.startswith(".specimens.partial-")
+
+    write, calls = _fake_specimens(["specimen.json", "femur_bone.stl"])
+    monkeypatch.setattr(specimens, "write_specimens", write)
+    (tmp_path / ".specimens.partial-99999999").mkdir()                   # left by a killed run
+    assert cli.main(["phantom", "--out", str(tmp_path), "--skip-existing"]) == 0
+    assert "interrupted run" in capsys.readouterr().err
+    assert sorted(p.name for p in (tmp_path / "specimens" / "specimen_1").iterdir()) == ["femur_bone.stl",
+                                                                                         "specimen.json"]
+    assert cli.main(["phantom", "--out", str(tmp_path), "--skip-existing"]) == 0
+    assert "skipped" in capsys.readouterr().out and len(calls) == 1
+    assert cli.main(["phantom", "--out", str(tmp_path)]) == 0             # over an existing folder: in place
+    assert calls[-1] == tmp_path
+
+
 def test_unknown_command_fails():
     with pytest.raises(SystemExit):
         cli.main(["frobnicate"])
