@@ -20,6 +20,9 @@ syslibs:
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
+	@# a .venv made before pfdea used open3d-cpu: remove the full build first (both install the package open3d)
+	@if [ "$$(uname -sm)" = "Linux x86_64" ] && $(PY) -m pip show -q open3d >/dev/null 2>&1; then \
+	  echo "replacing open3d by open3d-cpu"; $(PY) -m pip uninstall -q -y open3d; fi
 	$(PY) -m pip install -q --no-compile -e '.[dev]'
 	@touch $(STAMP)
 
