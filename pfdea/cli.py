@@ -10,6 +10,7 @@ from pfdea.paths import PROCESSED, RAW, REPORTS
 
 def _cmd_phantom(args) -> int:
     out = Path(args.out)
+    seed = {"seed": args.seed} if args.seed is not None else {}
     if args.cohort:
         target = out / "cohort"
         if args.skip_existing and (target / "subjects.csv").exists():
@@ -17,7 +18,6 @@ def _cmd_phantom(args) -> int:
             return 0
         from pfdea.synth.cohort import write_cohort
         extra = {"n_subjects": args.n_subjects} if args.n_subjects is not None else {}
-        seed = {"seed": args.seed} if args.seed is not None else {}
         _into_place(out, "cohort", lambda parent: write_cohort(parent, **seed, **extra))
     else:
         if args.n_subjects is not None:
@@ -28,7 +28,6 @@ def _cmd_phantom(args) -> int:
             print(f"{target} exists; skipped (delete it to regenerate)")
             return 0
         from pfdea.synth.specimens import write_specimens
-        seed = {"seed": args.seed} if args.seed is not None else {}
         _into_place(out, "specimens", lambda parent: write_specimens(parent, **seed))
     print(f"wrote synthetic phantom data to {target}")
     return 0

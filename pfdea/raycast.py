@@ -601,16 +601,11 @@ def _point_triangle_sq(p, t):
 def _reduce_min(owner: np.ndarray, value: np.ndarray, n: int) -> np.ndarray:
     """Index (into ``owner``/``value``) of the smallest value per owner; -1 where an owner has none.
 
-    Ties go to the first index.  ``owner`` grouped in non-decreasing order (as the candidate pairs
-    come): one pass of segment minima; otherwise a sort.
+    ``owner`` is in non-decreasing order, as :func:`_ball_pairs` gives the candidate pairs (one pass
+    of segment minima); ties go to the first index.
     """
     pick = np.full(n, -1, dtype=np.int64)
     if len(owner) == 0:
-        return pick
-    if (owner[1:] < owner[:-1]).any():
-        order = np.lexsort((value, owner))
-        first = order[np.r_[True, owner[order][1:] != owner[order][:-1]]]
-        pick[owner[first]] = first
         return pick
     starts = np.flatnonzero(np.r_[True, owner[1:] != owner[:-1]])
     lowest = np.fmin.reduceat(value, starts)
