@@ -11,6 +11,14 @@ def phantom_raw_2mm():
     return phantom_raw_dir(2.0, numbers=(1,), convergence_edges=())
 
 
+@pytest.fixture(scope="session")
+def lenhart():
+    """The shipped Lenhart 2015 knee: (patella, femur, T_femur_patella_native) (pfdea.testing.lenhart_knee)."""
+    from pfdea import testing
+
+    return testing.lenhart_knee()
+
+
 def random_rigid(rng, max_translation=50.0):
     """A random rigid 4x4 transform (uniform rotation, translation within +/- max_translation mm).
 

@@ -141,12 +141,6 @@ def test_posed_copies_share_thickness_and_keep_geometry():
 
 # ------------------------------------------------------------------------------------------------
 # real anatomy
-@pytest.fixture(scope="module")
-def lenhart():
-    knee = testing.lenhart_knee()
-    return knee
-
-
 def _shift(T, dx=0.0, dy=0.0, dz=0.0):
     S = np.eye(4)
     S[:3, 3] = [dx, dy, dz]

@@ -125,9 +125,8 @@ def test_summarize_rejects_bad_labels(labels, match):
         summarize(pd.DataFrame(), labels)
 
 
-def test_lenhart_facets():
-    knee = testing.lenhart_knee()
-    patella, femur, T = knee
+def test_lenhart_facets(lenhart):
+    patella, femur, T = lenhart
     v = patella.surface.vertices                        # OpenSim patella frame: y superior, z to the right
     sup, inf, med, lat = v[v[:, 1].argmax()], v[v[:, 1].argmin()], v[v[:, 2].argmin()], v[v[:, 2].argmax()]
     frame = patellar_frame(sup, inf, med, lat, side="R")

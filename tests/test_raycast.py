@@ -186,12 +186,6 @@ def test_engines_agree_on_the_phantom(phantom, rule, max_depth):
     assert n > 1000
 
 
-@pytest.fixture(scope="module")
-def lenhart():
-    knee = testing.lenhart_knee()
-    return knee
-
-
 @needs_embree
 @pytest.mark.parametrize("rule, max_depth", [("facing", 10.0), ("first", 20.0)])
 def test_engines_agree_on_the_lenhart_knee(lenhart, rule, max_depth):

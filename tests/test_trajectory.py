@@ -76,9 +76,9 @@ def _check_against_loop(traj, results, table, femur_poses=None):
 
 
 @pytest.fixture(scope="module")
-def lenhart():
-    knee = testing.lenhart_knee()
-    patella, femur, T = knee
+def lenhart_path(lenhart):
+    """The Lenhart knee (conftest) along a 24-pose path, with lateral/medial labels."""
+    patella, femur, T = lenhart
     rng = np.random.default_rng(5)
     poses = []
     for k in range(24):   # a wobbly path into the trochlea and out (apart at both ends)
@@ -92,8 +92,8 @@ def lenhart():
 
 @pytest.mark.parametrize("engine", ENGINES)
 @pytest.mark.parametrize("rule", ["facing", "first"])
-def test_lenhart_trajectory_equals_a_loop_of_solves(lenhart, engine, rule):
-    patella, femur, poses, labels = lenhart
+def test_lenhart_trajectory_equals_a_loop_of_solves(lenhart_path, engine, rule):
+    patella, femur, poses, labels = lenhart_path
     kw = {"engine": engine, "hit_rule": rule, "max_depth_mm": 10.0 if rule == "facing" else 20.0}
     traj = solve_trajectory(patella, femur, MATERIAL, poses, labels=labels, per_face=True, **kw)
     results, table = _loop(patella, femur, poses, labels, **kw)
@@ -103,8 +103,8 @@ def test_lenhart_trajectory_equals_a_loop_of_solves(lenhart, engine, rule):
     assert traj.frames_per_second > 0 and traj.warnings == ()
 
 
-def test_seed_method_trajectory_equals_a_loop_of_solves(lenhart):
-    patella, femur, poses, labels = lenhart
+def test_seed_method_trajectory_equals_a_loop_of_solves(lenhart_path):
+    patella, femur, poses, labels = lenhart_path
     traj = solve_trajectory(patella, femur, MATERIAL, poses[::4], labels=labels, per_face=True, method="seed")
     results, table = _loop(patella, femur, poses[::4], labels, method="seed")
     _check_against_loop(traj, results, table)
