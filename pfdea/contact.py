@@ -318,6 +318,11 @@ class Cartilage:
                                                    root._root_normals]))
         return self._root_cache("ray_rows", build)
 
+    def _ray_columns32(self) -> np.ndarray:
+        """The transpose of :meth:`_ray_rows`, (7, n) float32 and contiguous (:func:`_pose_rays32`)."""
+        return self._root_cache("ray_columns32", lambda root: np.ascontiguousarray(root._ray_rows().T,
+                                                                                   dtype=np.float32))
+
     def _incenter_tree(self):
         return self._root_cache("incenter_tree", lambda root: cKDTree(root._incenters))
 
@@ -624,14 +629,19 @@ class ContactResult:
         if self.beyond_search is None:
             self.beyond_search = np.zeros(len(self.depth), dtype=bool)
         rows = np.flatnonzero(self.in_contact)
-        a = self.areas[rows]
-        pa = self.stress[rows] * a
-        self.area_mm2 = float(a.sum())
-        self.force_n = float(pa.sum())
-        # (not pa @ normals: a BLAS product that OpenBLAS may thread, and stall on a busy machine)
-        self.force_vector = -np.einsum("i,ij->j", pa, self.normals[rows])
-        self.n_over_thickness = int(np.count_nonzero(self.over_thickness))
-        self.n_beyond_search = int(np.count_nonzero(self.beyond_search))
+        self.__dict__.update(_totals(self.areas[rows], self.stress[rows], self.normals[rows],
+                                     self.over_thickness, self.beyond_search))
+
+    @classmethod
+    def _from_springs(cls, totals: dict, **fields) -> "ContactResult":
+        """The result of :func:`_assemble`, whose totals it computed from the sparse springs.
+
+        The same numbers as ``ContactResult(**fields)`` (the springs are its contact faces in
+        order), without finding the contact faces again.
+        """
+        result = cls.__new__(cls)
+        result.__dict__.update(fields, **totals)
+        return result
 
     @property
     def faces_over_thickness(self) -> np.ndarray:
@@ -647,6 +657,16 @@ class ContactResult:
     def peak_mpa(self) -> float:
         """Largest stress (MPa), 0 without contact."""
         return float(self.stress.max(initial=0.0))
+
+
+def _totals(areas, stress, normals, over_thickness, beyond_search) -> dict:
+    """The totals of :class:`ContactResult` from its contacting faces' areas, stresses and normals."""
+    pa = stress * areas
+    # (not pa @ normals: a BLAS product that OpenBLAS may thread, and stall on a busy machine)
+    return {"area_mm2": float(areas.sum()), "force_n": float(pa.sum()),
+            "force_vector": -np.einsum("i,ij->j", pa, normals),
+            "n_over_thickness": int(np.count_nonzero(over_thickness)),
+            "n_beyond_search": int(np.count_nonzero(beyond_search))}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -690,47 +710,63 @@ def _relative_pose(patella: Cartilage, femur: Cartilage) -> np.ndarray:
     return M
 
 
-def _pose_block(M, backoff: float = 0.0) -> np.ndarray:
-    """(7, 6) ``B`` with ``[c, 1, n] @ B = [R c + t + backoff R n, -R n]``.
-
-    The rays of pose ``M`` from the face centres along ``-n``, started ``backoff`` behind them.
+def _pose_block(M) -> np.ndarray:
+    """(7, 6) ``B`` with ``[c, 1, n] @ B = [R c + t, -R n]``: the rays of pose ``M`` from the face
+    centres along ``-n``.
     """
     B = np.zeros((7, 6))
     B[:3, :3] = M[:3, :3].T
     B[3, :3] = M[:3, 3]
-    B[4:, :3] = backoff * M[:3, :3].T
-    B[4:, 3:] = -M[:3, :3].T
+    B[4:, 3:] = -B[:3, :3]
     return B
 
 
-#: Rows per matrix product when rays are built (OpenBLAS threads larger products, which stalls
+#: Rays per matrix product when rays are built (OpenBLAS threads larger products, which stalls
 #: badly on a busy machine: 50k rays took 47 ms instead of 0.14 ms on two shared cores).
 _ROWS_PER_PRODUCT = 8192
 
 
-def _pose_rays(X, B, out=None):
-    """``X @ B`` of the (n, 7) ray rows and a (7, 6) pose block, in double precision, in blocks of rows.
+def _pose_rays32(XT, B, backoff: float, out=None):
+    """The (n, 6) float32 rays of pose block ``B``, started ``backoff`` behind the face centres.
 
-    Rounded once to float32 for Embree (:func:`patella_rays`); the double-precision rays are the
-    ones the refinement intersects (:func:`_exact_rays`).
+    ``XT`` is the transpose of the ray rows (:meth:`Cartilage._ray_columns32`).  The rays are
+    ``X @ B`` with ``backoff R n`` added to the origins (``backoff`` along ``-d``), computed as
+    ``B.T @ X.T`` into the transpose of ``out`` (OpenBLAS is three times faster for this shape),
+    in single precision, in blocks of rays.  These are the rays Embree casts; the refinement
+    intersects the double-precision rays of the rows that hit (:func:`_exact_rays`).  Rounding
+    moves an origin by a few units in the last place, well inside the ``backoff`` of
+    :class:`pfdea.raycast.EmbreeIndex`.
     """
-    n = len(X)
-    out = np.empty((n, 6)) if out is None else out
+    n = XT.shape[1]
+    out = np.empty((n, 6), dtype=np.float32) if out is None else out
+    BT = np.array(B.T, dtype=np.float32, order="C")
+    BT[:3, 4:] = -backoff * BT[3:, 4:]
     for a in range(0, n, _ROWS_PER_PRODUCT):
-        np.matmul(X[a:a + _ROWS_PER_PRODUCT], B, out=out[a:a + _ROWS_PER_PRODUCT])
+        np.matmul(BT, XT[:, a:a + _ROWS_PER_PRODUCT], out=out[a:a + _ROWS_PER_PRODUCT].T)
     return out
 
 
-def _exact_rays(rays64, backoff: float):
-    """``exact_rays(rows) -> (origins, directions)`` in float64 of the rays ``rays64`` (n, 6).
+def _exact_rays(X, blocks):
+    """``exact_rays(rows) -> (origins, directions)`` in float64 for rows of the rays ``X @ blocks[j]``.
 
-    ``rays64`` start ``backoff`` behind their true origins (:func:`_pose_block`): the origins are
-    moved forward again, so that the refinement measures from the face centres.
+    ``X`` (n, 7) are the ray rows (:meth:`Cartilage._ray_rows`) and ``blocks`` the pose blocks
+    (:func:`_pose_block`) of one or more frames cast together; row ``j * n + i`` of the cast is
+    ray ``i`` of frame ``j``, and ``rows`` must be sorted.  The origins are the face centres
+    themselves (the cast's rays start ``backoff`` behind them, :func:`_pose_rays32`).  Each frame's
+    rows are one product, the same in a single solve and in a trajectory.
     """
+    n = len(X)
+
     def exact_rays(rows):
-        r = rays64[rows]
-        d = r[:, 3:]
-        return r[:, :3] + backoff * d, d
+        if len(blocks) == 1:
+            r = X[rows] @ blocks[0]
+        else:
+            frame, ray = np.divmod(rows, n)
+            cuts = np.searchsorted(frame, np.arange(len(blocks) + 1))
+            r = np.empty((len(rows), 6))
+            for j in np.flatnonzero(np.diff(cuts)):
+                np.matmul(X[ray[cuts[j]:cuts[j + 1]]], blocks[j], out=r[cuts[j]:cuts[j + 1]])
+        return r[:, :3], r[:, 3:]
     return exact_rays
 
 
@@ -750,8 +786,7 @@ def patella_rays(patella: Cartilage, femur: Cartilage) -> np.ndarray:
     """
     _check_bodies(patella, femur, Material())
     index = femur.ray_index("embree")
-    rays64 = _pose_rays(patella._ray_rows(), _pose_block(_relative_pose(patella, femur), index.backoff))
-    return rays64.astype(np.float32)
+    return _pose_rays32(patella._ray_columns32(), _pose_block(_relative_pose(patella, femur)), index.backoff)
 
 
 def _ray_hits(patella: Cartilage, femur: Cartilage, M, search: float, hit_rule: str, engine: str):
@@ -761,8 +796,9 @@ def _ray_hits(patella: Cartilage, femur: Cartilage, M, search: float, hit_rule: 
     """
     index = femur._ray_index(engine)
     if engine == "embree":
-        rays64 = _pose_rays(patella._ray_rows(), _pose_block(M, index.backoff))
-        rows, t, face, _, nd = index.hits(rays64.astype(np.float32), search, _exact_rays(rays64, index.backoff),
+        B = _pose_block(M)
+        rows, t, face, _, nd = index.hits(_pose_rays32(patella._ray_columns32(), B, index.backoff), search,
+                                          _exact_rays(patella._ray_rows(), [B]),
                                           "against_ray" if hit_rule == "facing" else None)
         return rows, t, face, -nd
     R, tt = M[:3, :3], M[:3, 3]
@@ -778,15 +814,22 @@ def _ray_springs(patella: Cartilage, femur: Cartilage, M, max_depth: float, max_
                  hit_rule: str, engine: str):
     """Sparse springs ``(rows, depth, partner)`` and the rows beyond the search depth."""
     rows, t, face, n_dot = _ray_hits(patella, femur, M, BEYOND_SEARCH_FACTOR * max_depth, hit_rule, engine)
+    spring, beyond = _spring_rule(t, n_dot, max_depth, max_normal_dot, hit_rule)
+    return rows[spring], t[spring], face[spring], rows[beyond]
+
+
+def _spring_rule(t, n_dot, max_depth: float, max_normal_dot: float, hit_rule: str):
+    """Masks ``(spring, beyond)`` of ray hits at distance ``t`` with ``n_dot = n_p . n_f``."""
     if hit_rule == "facing":
         # only facing triangles are hits; grazing ones (n_p . n_f >= max_normal_dot) are no springs
         ok = n_dot < max_normal_dot
+        spring = ok & (t > 0.0) & (t <= max_depth)
+        beyond = ok & (t > max_depth) & (n_dot < 0.0)
     else:
         # JAM: every hit is a spring; a hit beyond the search counts as a missed spring when it faces
-        ok = np.ones(len(t), dtype=bool)
-    spring = ok & (t > 0.0) & (t <= max_depth)
-    beyond = (t > max_depth) & ok & (n_dot < 0.0)
-    return rows[spring], t[spring], face[spring], rows[beyond]
+        spring = (t > 0.0) & (t <= max_depth)
+        beyond = (t > max_depth) & (n_dot < 0.0)
+    return spring, beyond
 
 
 def _nearest_vertex_fallback(points, femur: Cartilage, max_depth: float):
@@ -1022,24 +1065,21 @@ def _bone_on_bone_message(n_springs: int, where: str = "") -> str:
 
 
 def _assemble(patella, femur, material, rows, depth_s, partner_s, beyond_rows, settings, warn=True) -> ContactResult:
-    """Dense per-face arrays and totals from the sparse springs."""
+    """Dense per-face arrays and totals from the sparse springs (``rows`` sorted, as every spring
+    finder gives them)."""
     n = patella.n_faces
     h_s = patella.thickness[rows] + femur.thickness[partner_s]
     stress_s = material.stress(depth_s, h_s)
-    depth = np.zeros(n)
-    depth[rows] = depth_s
-    stress = np.zeros(n)
-    stress[rows] = stress_s
-    h = np.zeros(n)
-    h[rows] = h_s
-    in_contact = np.zeros(n, dtype=bool)
-    in_contact[rows] = True
-    partner = np.full(n, -1, dtype=np.int64)
-    partner[rows] = partner_s
-    over = np.zeros(n, dtype=bool)
-    over[rows[depth_s >= h_s]] = True
-    beyond = np.zeros(n, dtype=bool)
-    beyond[beyond_rows] = True
+    over_s = depth_s >= h_s
+    dense = {}
+    for name, values in (("depth", depth_s), ("stress", stress_s), ("h", h_s)):
+        dense[name] = np.zeros(n)
+        dense[name][rows] = values
+    dense["partner"] = np.full(n, -1, dtype=np.int64)
+    dense["partner"][rows] = partner_s
+    for name, where in (("in_contact", rows), ("over_thickness", rows[over_s]), ("beyond_search", beyond_rows)):
+        dense[name] = np.zeros(n, dtype=bool)
+        dense[name][where] = True
     notes = ()
     if len(beyond_rows):
         notes = (_beyond_message(len(beyond_rows), settings["max_depth"]),)
@@ -1049,11 +1089,11 @@ def _assemble(patella, femur, material, rows, depth_s, partner_s, beyond_rows, s
     if warn:
         for note in notes:
             warnings.warn(note, ContactWarning, stacklevel=3)
-    return ContactResult(depth=depth, stress=stress, in_contact=in_contact, partner=partner, h=h,
-                         over_thickness=over, areas=patella.areas, centers=patella.centers,
-                         normals=patella.normals, method=settings["method"], law=material.law,
-                         hit_rule=settings["hit_rule"], engine=settings["engine"],
-                         max_depth_mm=settings["max_depth"], beyond_search=beyond, warnings=notes)
+    totals = _totals(patella.areas[rows], stress_s, patella.normals[rows], over_s, dense["beyond_search"])
+    return ContactResult._from_springs(
+        totals, **dense, areas=patella.areas, centers=patella.centers, normals=patella.normals,
+        method=settings["method"], law=material.law, hit_rule=settings["hit_rule"], engine=settings["engine"],
+        max_depth_mm=settings["max_depth"], warnings=notes)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -1171,7 +1211,7 @@ def _facet_codes(labels, n: int):
 def _embree_batches(patella, femur, Ms, settings, progress_bar):
     """Sparse springs of every frame, Embree rays cast for many frames at a time."""
     index = femur._ray_index("embree")
-    X = patella._ray_rows()
+    X, XT = patella._ray_rows(), patella._ray_columns32()
     n = patella.n_faces
     per = max(1, _RAYS_PER_BATCH // n)
     search = BEYOND_SEARCH_FACTOR * settings["max_depth"]
@@ -1179,11 +1219,11 @@ def _embree_batches(patella, femur, Ms, settings, progress_bar):
     out = []
     for k0 in range(0, len(Ms), per):
         Mk = Ms[k0:k0 + per]
-        rays64 = np.empty((len(Mk) * n, 6))
-        for j, M in enumerate(Mk):
-            _pose_rays(X, _pose_block(M, index.backoff), out=rays64[j * n:(j + 1) * n])
-        rows, t, face, _, nd = index.hits(rays64.astype(np.float32), search, _exact_rays(rays64, index.backoff),
-                                          facing)
+        rays32 = np.empty((len(Mk) * n, 6), dtype=np.float32)
+        blocks = [_pose_block(M) for M in Mk]
+        for j, B in enumerate(blocks):
+            _pose_rays32(XT, B, index.backoff, out=rays32[j * n:(j + 1) * n])
+        rows, t, face, _, nd = index.hits(rays32, search, _exact_rays(X, blocks), facing)
         n_dot = -nd
         f, r = np.divmod(rows, n)
         out.append((f + k0, r, t, face, n_dot))
@@ -1267,10 +1307,8 @@ def solve_trajectory(patella: Cartilage, femur: Cartilage, material: Material, T
     try:
         if settings["method"] == "ray" and settings["engine"] == "embree":
             frame, row, t, face, n_dot = _embree_batches(patella, femur, Ms, settings, bar)
-            max_depth, mnd = settings["max_depth"], settings["max_normal_dot"]
-            ok = n_dot < mnd if settings["hit_rule"] == "facing" else np.ones(len(t), dtype=bool)
-            spring = ok & (t > 0.0) & (t <= max_depth)
-            beyond = (t > max_depth) & ok & (n_dot < 0.0)
+            spring, beyond = _spring_rule(t, n_dot, settings["max_depth"], settings["max_normal_dot"],
+                                          settings["hit_rule"])
             b_frame, b_row = frame[beyond], row[beyond]
             frame, row, depth, partner = frame[spring], row[spring], t[spring], face[spring]
         else:

@@ -215,3 +215,39 @@ def test_cartilage_with_a_built_scene_pickles():
     after = solve(patella, femur2, Material())
     np.testing.assert_array_equal(after.depth, before.depth)
     assert femur2._ray_index("embree") is not femur._ray_index("embree")
+
+
+@needs_embree
+def test_single_precision_rays_stay_well_inside_the_backoff(lenhart):
+    # solve casts rays built in float32 (contact.patella_rays): each must lie within a small part of
+    # the index's backoff of the double-precision ray started that far behind the face centre
+    from scipy.spatial.transform import Rotation
+
+    from pfdea.contact import patella_rays
+
+    patella, femur, T = lenhart
+    index = femur.ray_index("embree")
+    S = np.eye(4)
+    S[:3, :3] = Rotation.from_rotvec([0.2, -0.1, 0.3]).as_matrix()
+    S[:3, 3] = [30.0, -20.0, 10.0]
+    posed = patella.transformed(S @ T)
+    rays = patella_rays(posed, femur).astype(float)
+    n = posed.normals
+    assert np.abs(rays[:, 3:] + n).max() < 1e-6                               # along -n, unit length
+    assert np.abs(rays[:, :3] - (posed.centers + index.backoff * n)).max() < index.backoff / 4
+
+
+def test_result_totals_equal_the_recount_from_the_face_arrays(lenhart):
+    # solve computes a result's totals from its sparse springs; ContactResult's own constructor
+    # counts them again from the per-face arrays: both must give the same numbers
+    import dataclasses
+
+    patella, femur, T = lenhart
+    for engine in ("exact", "embree") if raycast.embree_available() else ("exact",):
+        res = solve(patella.transformed(T), femur, Material(), engine=engine)
+        again = dataclasses.replace(res)
+        assert res.in_contact.sum() > 100 and again is not res
+        for name in ("area_mm2", "force_n", "n_over_thickness", "n_beyond_search"):
+            assert getattr(again, name) == getattr(res, name), name
+        np.testing.assert_array_equal(again.force_vector, res.force_vector)
+        assert {f.name for f in dataclasses.fields(res)} <= set(vars(res))
