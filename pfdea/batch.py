@@ -35,8 +35,8 @@ Output (``OUT``)
 Every partition is written to a temporary name (``.<name>.<random>.tmp``) and renamed
 (``os.replace``), so an interrupted run never leaves a half-written partition. Each partition also
 carries its own provenance in the Parquet key-value metadata (``pfdea``: the SHA-256 of its input
-files and of the parameters); a re-run recomputes a partition only when it is missing or either
-digest changed, and rewrites ``_provenance.json`` only when its content changed, so re-running a
+files and of the parameters with the pfdea version); a re-run recomputes a partition only when it is
+missing or either digest changed (a partition written by another pfdea version is recomputed), and rewrites ``_provenance.json`` only when its content changed, so re-running a
 finished batch writes nothing.
 
 A task that fails (a bad input file of one subject) is reported with its subject, trial and the
@@ -73,6 +73,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from pfdea import __version__
 from pfdea.errors import InputError, PfdeaWarning
 from pfdea.provenance import file_sha256
 
@@ -152,7 +153,8 @@ class TrialTask:
     ``subject_digest`` hashes every file :func:`pfdea.aims.gait.load_subject` reads (the cache key
     of :func:`prepared_subject`); ``digest`` hashes the files this trial's numbers depend on (MR and
     CT meshes, landmarks, events, this trial's DSX file), the subject's group and side, the
-    parameters and the table's columns: a partition whose stored digest equals it is up to date.
+    parameters, the table's columns and the pfdea version: a partition whose stored digest equals
+    it is up to date.
     """
 
     subject_id: str
@@ -215,7 +217,8 @@ def plan_trials(raw_dir, params=None, ids=None) -> tuple[list[TrialTask], dict, 
     subjects = select_subjects(read_subjects(cohort), ids, "batch")
     inputs = {"subjects.csv": file_sha256(cohort / "subjects.csv")}
     tasks = []
-    p_digest = _digest({"parameters": parameters, "columns": FRAME_COLUMNS})   # a new table layout recomputes
+    # a new table layout or another pfdea version recomputes
+    p_digest = _digest({"parameters": parameters, "columns": FRAME_COLUMNS, "pfdea": __version__})
     for row in subjects.itertuples(index=False):
         if not _SAFE.match(str(row.id)):
             raise InputError(f"{cohort / 'subjects.csv'}: subject id {row.id!r} cannot name a file "
@@ -468,7 +471,7 @@ def _plan_mc(raw_dir, mc: dict) -> tuple[list[_McTask], dict, dict]:
                     chunk = tuple(rows[start:start + int(p["chunk"])])
                     tasks.append(_McTask(str(raw_dir), p["specimen"], spec_digest, method, scenario,
                                          float(prec["sd_mm"]), float(prec["sd_deg"]), position, c, chunk,
-                                         _digest({"specimen": spec_digest, "method": method,
+                                         _digest({"specimen": spec_digest, "method": method, "pfdea": __version__,
                                                   "scenario": scenario, "precision": prec,
                                                   "position": position, "draws": chunk})))
     return tasks, inputs, p
@@ -543,8 +546,6 @@ class BatchResult:
 
 def _versions() -> dict:
     import importlib.metadata as md
-
-    from pfdea import __version__
 
     out = {"pfdea": __version__, "python": platform.python_version()}
     for name in ("numpy", "pandas", "scipy", "trimesh", "pyarrow", "dask", "distributed"):

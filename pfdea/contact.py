@@ -318,10 +318,20 @@ class Cartilage:
                                                    root._root_normals]))
         return self._root_cache("ray_rows", build)
 
-    def _ray_columns32(self) -> np.ndarray:
-        """The transpose of :meth:`_ray_rows`, (7, n) float32 and contiguous (:func:`_pose_rays32`)."""
-        return self._root_cache("ray_columns32", lambda root: np.ascontiguousarray(root._ray_rows().T,
-                                                                                   dtype=np.float32))
+    def _ray_columns32(self):
+        """``(XT, c0)``: the transpose of :meth:`_ray_rows` with the centres taken about their mean
+        ``c0``, (7, n) float32 and contiguous (:func:`_pose_rays32`).
+
+        Centred, the single-precision product's rounding is that of the surface's extent and of
+        the rays' own coordinates, however far the root frame's origin lies from the surface.
+        """
+        def build(root):
+            X = root._ray_rows()
+            c0 = X[:, :3].mean(axis=0)
+            XT = np.array(X.T, dtype=np.float64)
+            XT[:3] -= c0[:, None]
+            return np.ascontiguousarray(XT, dtype=np.float32), c0
+        return self._root_cache("ray_columns32", build)
 
     def _incenter_tree(self):
         return self._root_cache("incenter_tree", lambda root: cKDTree(root._incenters))
@@ -492,10 +502,9 @@ class Material:
         """
         if self.bone is not None:
             return stiffened_stress(depth, h, self)
-        d = np.clip(np.asarray(depth, dtype=np.float64), 0.0, None)
+        d = np.maximum(np.asarray(depth, dtype=np.float64), 0.0)
         h = np.asarray(h, dtype=np.float64)
-        safe_h = np.where(h > 0, h, 1.0)
-        ratio = np.where(h > 0, d / safe_h, 0.0)
+        ratio = np.divide(d, h, out=np.zeros(np.broadcast(d, h).shape), where=h > 0)
         if self.law == "linear":
             return self.K * ratio
         lim = LOG_LAW_LIMIT
@@ -726,21 +735,25 @@ def _pose_block(M) -> np.ndarray:
 _ROWS_PER_PRODUCT = 8192
 
 
-def _pose_rays32(XT, B, backoff: float, out=None):
+def _pose_rays32(columns, B, backoff: float, out=None):
     """The (n, 6) float32 rays of pose block ``B``, started ``backoff`` behind the face centres.
 
-    ``XT`` is the transpose of the ray rows (:meth:`Cartilage._ray_columns32`).  The rays are
-    ``X @ B`` with ``backoff R n`` added to the origins (``backoff`` along ``-d``), computed as
-    ``B.T @ X.T`` into the transpose of ``out`` (OpenBLAS is three times faster for this shape),
-    in single precision, in blocks of rays.  These are the rays Embree casts; the refinement
-    intersects the double-precision rays of the rows that hit (:func:`_exact_rays`).  Rounding
-    moves an origin by a few units in the last place, well inside the ``backoff`` of
-    :class:`pfdea.raycast.EmbreeIndex`.
+    ``columns`` is ``(XT, c0)`` of :meth:`Cartilage._ray_columns32`.  The rays are ``X @ B`` with
+    ``backoff R n`` added to the origins (``backoff`` along ``-d``), computed as ``B'.T @ XT`` into
+    the transpose of ``out`` (OpenBLAS is three times faster for this shape), where ``B'`` moves
+    the centring ``c0`` into the translation, in single precision, in blocks of rays.  These are
+    the rays Embree casts; the refinement intersects the double-precision rays of the rows that hit
+    (:func:`_exact_rays`).  Rounding moves an origin by a few units in the last place of the rays'
+    coordinates and of the surface's extent, well inside the ``backoff`` of
+    :class:`pfdea.raycast.EmbreeIndex` (a test checks this far from the frame's origin).
     """
+    XT, c0 = columns
     n = XT.shape[1]
     out = np.empty((n, 6), dtype=np.float32) if out is None else out
-    BT = np.array(B.T, dtype=np.float32, order="C")
+    BT = B.T.copy()
+    BT[:3, 3] += BT[:3, :3] @ c0
     BT[:3, 4:] = -backoff * BT[3:, 4:]
+    BT = BT.astype(np.float32)
     for a in range(0, n, _ROWS_PER_PRODUCT):
         np.matmul(BT, XT[:, a:a + _ROWS_PER_PRODUCT], out=out[a:a + _ROWS_PER_PRODUCT].T)
     return out
@@ -1211,7 +1224,7 @@ def _facet_codes(labels, n: int):
 def _embree_batches(patella, femur, Ms, settings, progress_bar):
     """Sparse springs of every frame, Embree rays cast for many frames at a time."""
     index = femur._ray_index("embree")
-    X, XT = patella._ray_rows(), patella._ray_columns32()
+    X, columns = patella._ray_rows(), patella._ray_columns32()
     n = patella.n_faces
     per = max(1, _RAYS_PER_BATCH // n)
     search = BEYOND_SEARCH_FACTOR * settings["max_depth"]
@@ -1222,7 +1235,7 @@ def _embree_batches(patella, femur, Ms, settings, progress_bar):
         rays32 = np.empty((len(Mk) * n, 6), dtype=np.float32)
         blocks = [_pose_block(M) for M in Mk]
         for j, B in enumerate(blocks):
-            _pose_rays32(XT, B, index.backoff, out=rays32[j * n:(j + 1) * n])
+            _pose_rays32(columns, B, index.backoff, out=rays32[j * n:(j + 1) * n])
         rows, t, face, _, nd = index.hits(rays32, search, _exact_rays(X, blocks), facing)
         n_dot = -nd
         f, r = np.divmod(rows, n)

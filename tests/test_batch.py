@@ -153,6 +153,14 @@ def test_changed_input_recomputes_only_what_depends_on_it(serial, cohort, tmp_pa
     assert len(res.computed) == 3                                        # parameters changed: all of s04
 
 
+def test_partitions_of_another_pfdea_version_are_recomputed(serial, cohort, tmp_path, monkeypatch):
+    out = tmp_path / "out"
+    shutil.copytree(serial[0], out)
+    monkeypatch.setattr(batch, "__version__", "0.0.0+another")
+    res = batch.run_batch(cohort, out, ids=["s04"], workers=0, progress=False)
+    assert res.ok and res.computed == [f"s04__trial_{i}.parquet" for i in (1, 2, 3)] and not res.skipped
+
+
 def test_corrupted_subject_fails_alone(cohort, tmp_path, capsys):
     from pfdea.cli import main
 

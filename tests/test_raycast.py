@@ -230,11 +230,18 @@ def test_single_precision_rays_stay_well_inside_the_backoff(lenhart):
     S = np.eye(4)
     S[:3, :3] = Rotation.from_rotvec([0.2, -0.1, 0.3]).as_matrix()
     S[:3, 3] = [30.0, -20.0, 10.0]
-    posed = patella.transformed(S @ T)
-    rays = patella_rays(posed, femur).astype(float)
-    n = posed.normals
-    assert np.abs(rays[:, 3:] + n).max() < 1e-6                               # along -n, unit length
-    assert np.abs(rays[:, :3] - (posed.centers + index.backoff * n)).max() < index.backoff / 4
+    # the same patella with its root frame 5 m away from the surface, posed back to the same place
+    off = np.array([4000.0, -3000.0, 2500.0])
+    far = Cartilage(trimesh.Trimesh(patella.surface.vertices + off, patella.surface.faces, process=False),
+                    patella.thickness)
+    back = np.eye(4)
+    back[:3, 3] = -off
+    for body, pose in ((patella, S @ T), (far, S @ T @ back)):
+        posed = body.transformed(pose)
+        rays = patella_rays(posed, femur).astype(float)
+        n = posed.normals
+        assert np.abs(rays[:, 3:] + n).max() < 1e-6                           # along -n, unit length
+        assert np.abs(rays[:, :3] - (posed.centers + index.backoff * n)).max() < index.backoff / 4
 
 
 def test_result_totals_equal_the_recount_from_the_face_arrays(lenhart):
