@@ -401,19 +401,19 @@ class EmbreeIndex:
             ``directions`` are the float64 directions of those rays (from ``exact_rays``) and
             ``n_dot = n_tri . direction`` at the hit
         """
+        against = isinstance(facing_normals, str)
+        if against and facing_normals != "against_ray":
+            raise InputError(f"facing_normals={facing_normals!r}: a callable or 'against_ray'")
         t32, prim = self.cast(rays32)
-        rows = np.flatnonzero(t32 <= (max_t + self.backoff) * (1.0 + 1e-5) + 1e-4)
+        rows = (t32 <= (max_t + self.backoff) * (1.0 + 1e-5) + 1e-4).nonzero()[0]
         face = prim[rows].astype(np.int64)
         o, d = exact_rays(rows)
         n = self.normals[face]
-        nd = np.einsum("ij,ij->i", n, d)
+        nd = np.vecdot(n, d)
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = (self.offsets[face] - np.einsum("ij,ij->i", n, o)) / nd
+            t = (self.offsets[face] - np.vecdot(n, o)) / nd
         ok = t >= 0.0
-        against = isinstance(facing_normals, str)
         if against:
-            if facing_normals != "against_ray":
-                raise InputError(f"facing_normals={facing_normals!r}: a callable or 'against_ray'")
             ok &= nd > 0.0
         elif facing_normals is not None:
             ok &= np.einsum("ij,ij->i", facing_normals(rows, d), n) < 0.0
