@@ -478,29 +478,21 @@ def _plan_mc(raw_dir, mc: dict) -> tuple[list[_McTask], dict, dict]:
 
 
 def run_mc_chunk(task: _McTask, out_dir: str) -> dict:
-    """Worker task: Appendix C Monte Carlo draws of one chunk, with the steps of
-    :mod:`pfdea.aims.sensitivity` (:func:`~pfdea.aims.sensitivity.perturbation`,
-    :func:`~pfdea.aims.sensitivity.solve_pose`, :func:`~pfdea.aims.sensitivity.facet_summary`),
-    written as one partition of ``OUT/_montecarlo``; the rows equal those of
+    """Worker task: Appendix C Monte Carlo draws of one chunk, solved as one trajectory by
+    :func:`pfdea.aims.sensitivity.perturbed_summaries`, written as one partition of ``OUT/_montecarlo``; the rows equal those of
     :func:`~pfdea.aims.sensitivity.kinematic_uncertainty` for the same draws."""
     from pfdea.aims import sensitivity as sens
-    from pfdea.frames import anatomical_frame
 
     try:
         model = _specimen(task.raw_dir, task.specimen, task.specimen_digest)
         T = sens.position_pose(model, task.position)
-        axes = anatomical_frame("femur", model.femur.landmarks, side=model.side)[:3, :3]
-        centre = T[:3, :3] @ np.asarray(model.patella.frame, float)[:3, 3] + T[:3, 3]
-        parts = []
-        for draw, *c in task.draws:
-            delta = sens.perturbation(c[:3], c[3:], centre, axes)
-            s = sens.facet_summary(model, sens.solve_pose(model, delta @ T, sens.BASE_MATERIAL, task.method))
-            head = {"scenario": task.scenario, "method": task.method, "position": task.position,
-                    "draw": int(draw), **dict(zip(sens.PERTURBATION_AXES, c))}
-            for k, (name, v) in enumerate(head.items()):
-                s.insert(k, name, v)
-            parts.append(s)
-        df = pd.concat(parts, ignore_index=True)
+        draws = np.array([d[0] for d in task.draws], dtype=np.int64)
+        comps = np.array([d[1:] for d in task.draws], dtype=float)
+        s = sens.perturbed_summaries(model, T, comps, sens.BASE_MATERIAL, task.method)
+        k = s.frame.to_numpy()
+        head = pd.DataFrame({"scenario": task.scenario, "method": task.method, "position": task.position,
+                             "draw": draws[k], **{name: comps[k, j] for j, name in enumerate(sens.PERTURBATION_AXES)}})
+        df = pd.concat([head, s.drop(columns="frame").reset_index(drop=True)], axis=1)
         _write_partition(df, Path(out_dir) / MONTECARLO / task.name, {"digest": task.digest})
     except Exception as err:  # noqa: BLE001 - reported per task by the client
         return {"ok": False, "reason": _reason(err)}

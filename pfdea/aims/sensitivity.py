@@ -475,14 +475,51 @@ def draw_perturbations(n_draws: int, sd_mm=0.7, sd_deg=0.9, seed: int = 0) -> pd
     return out
 
 
-def _perturbed_summary(model, T, components, centre, axes, material, method):
-    delta = perturbation(components[:3], components[3:], centre, axes)
-    return facet_summary(model, solve_pose(model, delta @ T, material, method))
+def perturbed_summaries(model, T_femur_patella, components, material: Material | None = None,
+                        method: str = "ray", progress: bool = False) -> pd.DataFrame:
+    """Facet outcomes of one pose under many perturbations, solved as one trajectory.
+
+    Pose ``k`` is ``perturbation(components[k, :3], components[k, 3:], centre, axes) @ T_femur_patella``
+    with the centre :func:`patella_centre` and the axes :func:`femoral_axes`; all of them go
+    through :func:`pfdea.contact.solve_trajectory` in one call (each frame equals
+    :func:`solve_pose` of its pose, which the trajectory's tests check frame by frame).
+
+    Parameters
+    ----------
+    components : (n, 6) array_like
+        ``dx_mm, dy_mm, dz_mm, rx_deg, ry_deg, rz_deg`` of each perturbation (:data:`PERTURBATION_AXES`).
+
+    Returns
+    -------
+    DataFrame
+        ``frame`` (row ``k`` of ``components``), then the columns of :func:`facet_summary`, three
+        rows (lateral, medial, total) per frame.
+
+    Examples
+    --------
+    >>> from pfdea.synth.specimens import specimen, pf_pose
+    >>> m = specimen(1, edge_mm=2.0)
+    >>> T = pf_pose(m.shape, 30)["T_femur_patella"]
+    >>> s = perturbed_summaries(m, T, [[0.0] * 6, [0.5, 0, 0, 0, 0, 0]])
+    >>> s.frame.tolist() == [0, 0, 0, 1, 1, 1], s.facet.tolist()[:3]
+    (True, ['lateral', 'medial', 'total'])
+    """
+    from pfdea.contact import solve_trajectory
+
+    T = np.asarray(T_femur_patella, float)
+    comps = np.asarray(components, float).reshape(-1, len(PERTURBATION_AXES))
+    centre, axes = patella_centre(model, T), femoral_axes(model)
+    poses = np.stack([perturbation(c[:3], c[3:], centre, axes) @ T for c in comps])
+    traj = solve_trajectory(model.patella.cartilage, model.femur.cartilage,
+                            BASE_MATERIAL if material is None else material, poses,
+                            labels=model.patella.facet_labels, method=method, progress=progress)
+    return traj.facets[["frame", *_SUMMARY_COLUMNS, "n_over_thickness"]]
 
 
 def kinematic_monte_carlo(model, poses: dict, sd_mm=0.7, sd_deg=0.9, n_draws: int = 200, seed: int = 0,
                           material: Material | None = None, method: str = "ray", progress: bool = False) -> pd.DataFrame:
-    """Facet outcomes under random patellar pose errors (DSX precision), one solve per draw.
+    """Facet outcomes under random patellar pose errors (DSX precision), all draws of a position
+    solved as one trajectory (:func:`perturbed_summaries`).
 
     The same draws (:func:`draw_perturbations`) are used at every position.  Draw ``-1`` is the
     unperturbed pose (the nominal result the bands are compared with).
@@ -502,28 +539,17 @@ def kinematic_monte_carlo(model, poses: dict, sd_mm=0.7, sd_deg=0.9, n_draws: in
     >>> bool((t.mean_mpa == t.mean_mpa.iloc[0]).all())
     True
     """
-    from tqdm.auto import tqdm
-
     poses = _check_poses(poses)
     draws = draw_perturbations(n_draws, sd_mm, sd_deg, seed)
     nominal = pd.DataFrame([[-1] + [0.0] * 6], columns=draws.columns)
     table = pd.concat([nominal, draws], ignore_index=True)
-    axes = femoral_axes(model)
-    material = BASE_MATERIAL if material is None else material
     comps = table[list(PERTURBATION_AXES)].to_numpy()
     rows = []
-    bar = tqdm(total=len(poses) * len(table), desc="Monte Carlo poses", disable=None if progress else True)
     for position, T in poses.items():
-        centre = patella_centre(model, T)
-        for draw, c in zip(table.draw, comps):
-            s = _perturbed_summary(model, T, c, centre, axes, material, method)
-            s.insert(0, "position", position)
-            s.insert(1, "draw", int(draw))
-            for k, name in enumerate(PERTURBATION_AXES):
-                s.insert(2 + k, name, c[k])
-            rows.append(s)
-            bar.update()
-    bar.close()
+        s = perturbed_summaries(model, T, comps, material, method, progress=None if progress else False)
+        head = table.iloc[s.frame.to_numpy()].reset_index(drop=True)
+        rows.append(pd.concat([head.assign(position=position)[["position", *table.columns]],
+                               s.drop(columns="frame").reset_index(drop=True)], axis=1))
     return _tidy(rows)
 
 
@@ -695,18 +721,16 @@ def pose_sensitivity(model, poses: dict, step_mm: float = 0.5, step_deg: float =
     for name, v in (("step_mm", step_mm), ("step_deg", step_deg)):
         if not np.isfinite(v) or v <= 0:
             raise InputError(f"{name}: {v!r} must be a positive number")
-    axes = femoral_axes(model)
-    material = BASE_MATERIAL if material is None else material
+    steps = np.diag([step_mm] * 3 + [step_deg] * 3)
+    comps = np.vstack([np.zeros(6), steps, -steps])      # frame 0 nominal, 1 + k: +step k, 7 + k: -step k
     out = []
     for position, T in poses.items():
-        centre = patella_centre(model, T)
-        f0 = facet_summary(model, solve_pose(model, T, material, method)).set_index("facet")
+        frames = perturbed_summaries(model, T, comps, material, method).groupby("frame")
+        f0 = frames.get_group(0).set_index("facet")
         for k, axis in enumerate(PERTURBATION_AXES):
-            step = step_mm if k < 3 else step_deg
-            e = np.zeros(6)
-            e[k] = step
-            fp = _perturbed_summary(model, T, e, centre, axes, material, method).set_index("facet")
-            fm = _perturbed_summary(model, T, -e, centre, axes, material, method).set_index("facet")
+            step = steps[k, k]
+            fp = frames.get_group(1 + k).set_index("facet")
+            fm = frames.get_group(7 + k).set_index("facet")
             for facet in f0.index:
                 for metric in METRICS:
                     n0 = float(f0.loc[facet, metric])
