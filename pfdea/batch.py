@@ -320,29 +320,24 @@ def trial_frames(subject, registration: dict, trial: str, parameters: dict) -> p
     >>> t.time_pct.tolist(), bool((t.total_force_n > 0).all())
     ([0.0, 25.0, 50.0, 75.0, 100.0], True)
     """
-    from pfdea.aims.gait import lab_poses, subject_kinematics
-    from pfdea.contact import Material, solve
-    from pfdea.facets import summarize
+    from pfdea.aims.gait import lab_poses, pose_trajectory, subject_kinematics
+    from pfdea.contact import Material
 
     T_ct_mr = {b: np.asarray(T, float) for b, T in registration["T_ct_mr"].items()}
     poses = [p for p in lab_poses(subject, T_ct_mr, parameters["time_points_pct"]) if p["trial"] == trial]
     if not poses:
         raise InputError(f"subject {subject.id}: no trial {trial!r} (trials: {sorted(subject.trials)})")
-    material = Material(**parameters["material"])
-    patella, femur = subject.model.patella, subject.model.femur
-    labels = patella.facet_labels
+    facets = pose_trajectory(subject, poses, Material(**parameters["material"]), parameters["method"]).facets
+    _cop_in_patellar_frame(facets, poses, subject.model.patella.frame)
+    facets = facets.set_index(["frame", "facet"])
     kin = subject_kinematics(subject, poses)
     rows = []
-    for pose, k in zip(poses, kin.itertuples(index=False)):
-        T = pose["T_lab_mr"]
-        res = solve(patella.cartilage.transformed(T["patella"]), femur.cartilage.transformed(T["femur"]),
-                    material, method=parameters["method"])
-        table = summarize(res, labels, frame=T["patella"] @ patella.frame).set_index("facet")
+    for i, (pose, k) in enumerate(zip(poses, kin.itertuples(index=False))):
         row = {"subject_id": subject.id, "group": subject.group, "side": subject.side, "trial": trial,
                "frame": int(pose["frame"]), "time_pct": float(pose["time_pct"])}
         for f in FACETS:
             for m in FACET_METRICS:
-                row[f"{f}_{m}"] = table.loc[f, m]
+                row[f"{f}_{m}"] = facets.loc[(i, f), m]
         for m in _KINEMATICS:
             row[m] = float(getattr(k, m))
         for b in ("femur", "patella"):
@@ -351,6 +346,19 @@ def trial_frames(subject, registration: dict, trial: str, parameters: dict) -> p
     out = pd.DataFrame(rows, columns=FRAME_COLUMNS)
     ints = [c for c in out.columns if c.endswith(("_n_faces", "_n_over_thickness", "_n_beyond_search"))] + ["frame"]
     return out.astype({c: "int64" for c in ints})
+
+
+def _cop_in_patellar_frame(facets: pd.DataFrame, poses: list[dict], patella_frame) -> None:
+    """Move the centres of pressure of trajectory facet rows (femoral MR frame, frame ``k`` = ``poses[k]``)
+    into the posed patellar anatomical frame, in place; unloaded rows keep (0, 0, 0)."""
+    cols = ["cop_x", "cop_y", "cop_z"]
+    k = facets.frame.to_numpy()
+    T_femur = np.stack([p["T_lab_mr"]["femur"] for p in poses])[k]
+    T_pat = np.stack([p["T_lab_mr"]["patella"] @ patella_frame for p in poses])[k]
+    cop = facets[cols].to_numpy()
+    lab = np.einsum("nij,nj->ni", T_femur[:, :3, :3], cop) + T_femur[:, :3, 3]
+    local = np.einsum("nji,nj->ni", T_pat[:, :3, :3], lab - T_pat[:, :3, 3])
+    facets[cols] = np.where((facets.force_n.to_numpy() > 0)[:, None], local, 0.0)
 
 
 def _write_partition(df: pd.DataFrame, path: Path, meta: dict) -> None:

@@ -1142,6 +1142,8 @@ class Trajectory:
         Per-frame, per-patellar-face spring depth (mm) and stress (MPa), with ``per_face=True``.
     in_contact : (N, n_faces) bool array or None
         The same for the contact mask.
+    partner : (N, n_faces) int array or None
+        The same for the femoral face of each spring (-1 off contact, as :attr:`ContactResult.partner`).
     method, law, hit_rule, engine : str
         How it was computed (``engine`` is ``""`` for the seed method).
     max_depth_mm : float
@@ -1163,6 +1165,7 @@ class Trajectory:
     max_depth_mm: float
     seconds: float
     warnings: tuple = ()
+    partner: np.ndarray | None = None
 
     @property
     def n_frames(self) -> int:
@@ -1265,7 +1268,7 @@ def solve_trajectory(patella: Cartilage, femur: Cartilage, material: Material, T
     labels : (n_faces,) array_like of {"medial", "lateral"}, optional
         Facet of each patellar face (:func:`pfdea.facets.label_facets`): adds :attr:`Trajectory.facets`.
     per_face : bool
-        Also return the (N, n_faces) arrays ``depth``, ``stress`` and ``in_contact``.
+        Also return the (N, n_faces) arrays ``depth``, ``stress``, ``in_contact`` and ``partner``.
     progress : bool, optional
         Show a tqdm progress bar; default: when N > 50 and standard error is a terminal.
     **solve_kwargs
@@ -1378,13 +1381,15 @@ def solve_trajectory(patella: Cartilage, femur: Cartilage, material: Material, T
                   for c in _FACET_COLUMNS[2:]}
         facets_df = pd.DataFrame({"frame": np.repeat(np.arange(N), 3), "facet": np.tile(["lateral", "medial", "total"], N),
                                   **blocks})
-    arrays = (None, None, None)
+    arrays = (None, None, None, None)
     if per_face:
         d_all, s_all, c_all = np.zeros((N, n)), np.zeros((N, n)), np.zeros((N, n), dtype=bool)
+        p_all = np.full((N, n), -1, dtype=np.int64)
         d_all[frame, row] = depth
         s_all[frame, row] = stress
         c_all[frame, row] = True
-        arrays = (d_all, s_all, c_all)
+        p_all[frame, row] = partner
+        arrays = (d_all, s_all, c_all, p_all)
     notes = ()
     bad = np.flatnonzero(cols["n_beyond_search"])
     if len(bad):
@@ -1400,6 +1405,7 @@ def solve_trajectory(patella: Cartilage, femur: Cartilage, material: Material, T
         notes += (_bone_on_bone_message(n_bone, "solve_trajectory: over all frames, "),)
         warnings.warn(notes[-1], ContactWarning, stacklevel=2)
     return Trajectory(frames=frames_df, facets=facets_df, depth=arrays[0], stress=arrays[1], in_contact=arrays[2],
+                      partner=arrays[3],
                       method=settings["method"], law=material.law, hit_rule=settings["hit_rule"],
                       engine=settings["engine"], max_depth_mm=settings["max_depth"],
                       seconds=time.perf_counter() - t0, warnings=notes)

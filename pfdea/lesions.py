@@ -58,7 +58,7 @@ from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
 from pfdea import _checks
-from pfdea.contact import Cartilage, ContactResult
+from pfdea.contact import Cartilage, ContactResult, Trajectory
 from pfdea.errors import InputError
 from pfdea.mesh import check_mesh
 from pfdea.raycast import RayIndex, first_hits
@@ -612,18 +612,21 @@ def _exposed_mask(body, n, what):
     return np.asarray(body.exposed)
 
 
-def exposed_load(result: ContactResult, patella, femur, labels=None) -> pd.DataFrame:
+def exposed_load(result, patella, femur, labels=None, frame: int | None = None) -> pd.DataFrame:
     """How much of the contact load exposed bone carries, per facet and in total.
 
     Parameters
     ----------
-    result : pfdea.contact.ContactResult
-        From ``solve(patella, femur, ...)``.
+    result : pfdea.contact.ContactResult or pfdea.contact.Trajectory
+        From ``solve(patella, femur, ...)``, or from ``solve_trajectory(patella, femur, ...,
+        per_face=True)`` with ``frame`` the frame wanted.
     patella, femur : pfdea.contact.Cartilage or LesionSurface
         The surfaces the result was solved with (plain cartilage: nothing exposed).
     labels : (n_patellar_faces,) array_like of str, optional
         Facet of each patellar face; default the patella's :attr:`LesionSurface.labels` when it is
         one, else a single ``"total"`` row.
+    frame : int, optional
+        The frame of a trajectory (required for one, refused for a ContactResult).
 
     Returns
     -------
@@ -647,23 +650,23 @@ def exposed_load(result: ContactResult, patella, femur, labels=None) -> pd.DataF
     >>> exposed_load(res, patella, femur)[["facet", "force_n", "femur_bone_force_n"]].round(2).values.tolist()
     [['total', 47.87, 31.91]]
     """
-    if not isinstance(result, ContactResult):
-        raise InputError(f"result: expected a pfdea.contact.ContactResult, got {type(result).__name__}")
-    n = len(result.stress)
+    stress, in_contact, partner = _frame_springs(result, frame)
+    n = len(stress)
     if labels is None and isinstance(patella, LesionSurface):
         labels = patella.labels
     p_exp = _exposed_mask(patella, n, "patella")
     f_exp = _exposed_mask(femur, None, "femur")
-    if result.partner.max(initial=-1) >= len(f_exp):
+    if partner.max(initial=-1) >= len(f_exp):
         raise InputError("femur: the result's partners index faces this femur does not have")
-    partner_exp = np.where(result.partner >= 0, f_exp[np.maximum(result.partner, 0)], False)
+    partner_exp = np.where(partner >= 0, f_exp[np.maximum(partner, 0)], False)
     labels = np.full(n, TOTAL, dtype=object) if labels is None else np.asarray(labels, dtype=object)
     if labels.shape != (n,):
         raise InputError(f"labels: shape {labels.shape}, expected ({n},) (one per patellar face)")
-    load = result.stress * result.areas
+    areas = (patella.cartilage if isinstance(patella, LesionSurface) else patella).areas
+    load = stress * areas
     kinds = {"patella_bone_force_n": p_exp & ~partner_exp, "femur_bone_force_n": ~p_exp & partner_exp,
              "bone_on_bone_force_n": p_exp & partner_exp}
-    any_bone = result.in_contact & (p_exp | partner_exp)
+    any_bone = in_contact & (p_exp | partner_exp)
     names = sorted(set(labels.astype(str).tolist()) - {TOTAL})
     rows = []
     for name in names + [TOTAL]:
@@ -673,10 +676,25 @@ def exposed_load(result: ContactResult, patella, femur, labels=None) -> pd.DataF
         row = {"facet": name, "force_n": force, "exposed_force_n": exposed_force}
         row.update({k: float(load[sel & m].sum()) for k, m in kinds.items()})
         row["exposed_fraction"] = exposed_force / force if force > 0 else 0.0
-        row["exposed_area_mm2"] = float(result.areas[sel & any_bone].sum())
-        row["peak_exposed_mpa"] = float(result.stress[sel & any_bone].max(initial=0.0))
+        row["exposed_area_mm2"] = float(areas[sel & any_bone].sum())
+        row["peak_exposed_mpa"] = float(stress[sel & any_bone].max(initial=0.0))
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def _frame_springs(result, frame):
+    """``(stress, in_contact, partner)`` per patellar face of a result, or of one trajectory frame."""
+    if isinstance(result, ContactResult):
+        if frame is not None:
+            raise InputError(f"frame={frame!r}: only for a Trajectory (a ContactResult is one pose)")
+        return result.stress, result.in_contact, result.partner
+    if not isinstance(result, Trajectory):
+        raise InputError(f"result: expected a pfdea.contact.ContactResult or Trajectory, got {type(result).__name__}")
+    if result.partner is None:
+        raise InputError("result: a Trajectory without per-face arrays (solve it with per_face=True)")
+    if isinstance(frame, bool) or not isinstance(frame, (int, np.integer)) or not 0 <= frame < result.n_frames:
+        raise InputError(f"frame={frame!r}: a Trajectory needs the frame, an integer in [0, {result.n_frames})")
+    return result.stress[frame], result.in_contact[frame], result.partner[frame]
 
 
 def lesion_table(maps, key: str = "subject", which: str = "facets") -> pd.DataFrame:

@@ -6,6 +6,7 @@ import json
 import warnings
 
 import numpy as np
+import pandas as pd
 import pytest
 import trimesh
 from scipy import integrate
@@ -482,6 +483,29 @@ def test_no_lesion_gives_the_cartilage_only_results(femur_plate):
             assert res.force_n == ref.force_n and res.area_mm2 == ref.area_mm2
     load = exposed_load(ref, patella, surf).iloc[0]
     assert load.exposed_force_n == 0.0 and load.force_n == ref.force_n
+
+
+def test_exposed_load_of_a_trajectory_frame_equals_the_single_solve(femur_plate):
+    from pfdea.contact import solve_trajectory
+
+    art, bone, t = femur_plate
+    surf = contact_surface(art, bone, t)
+    cap = sphere_cap(R_SPHERE, 3.0, below=False)
+    patella = Cartilage(cap, np.full(len(cap.faces), 2.0))
+    T = np.tile(np.eye(4), (3, 1, 1))
+    T[:, 2, 3] = [2.0, 0.0, -0.5]                                   # apart, 3 and 3.5 mm deep
+    traj = solve_trajectory(patella, surf.cartilage, Material(), T, per_face=True)
+    for k in range(3):
+        want = exposed_load(solve(patella.transformed(T[k]), surf.cartilage, Material()), patella, surf)
+        got = exposed_load(traj, patella, surf, frame=k)
+        pd.testing.assert_frame_equal(got, want, rtol=1e-12, atol=1e-12)
+    assert got.femur_bone_force_n.iloc[0] > 0
+    with pytest.raises(InputError, match="needs the frame"):
+        exposed_load(traj, patella, surf)
+    with pytest.raises(InputError, match="only for a Trajectory"):
+        exposed_load(solve(patella, surf.cartilage, Material()), patella, surf, frame=0)
+    with pytest.raises(InputError, match="per_face=True"):
+        exposed_load(solve_trajectory(patella, surf.cartilage, Material(), T), patella, surf, frame=0)
 
 
 def test_seed_method_runs_on_exposed_bone(femur_plate):

@@ -64,6 +64,7 @@ def _check_against_loop(traj, results, table, femur_poses=None):
             np.testing.assert_allclose(row[["cop_x", "cop_y", "cop_z"]].astype(float), cop, atol=1e-8)
         if traj.depth is not None:
             np.testing.assert_array_equal(traj.in_contact[i], res.in_contact)
+            np.testing.assert_array_equal(traj.partner[i], res.partner)
             np.testing.assert_allclose(traj.depth[i], res.depth, rtol=0, atol=1e-12)
             np.testing.assert_allclose(traj.stress[i], res.stress, rtol=1e-9, atol=1e-12)
     if table is not None:

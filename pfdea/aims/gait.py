@@ -299,8 +299,78 @@ def lab_poses(subject: CohortSubject, T_ct_mr: dict, percents=TIME_POINTS_PCT) -
     return out
 
 
+def pose_trajectory(subject: CohortSubject, poses: list[dict], material=None, method: str = "ray",
+                    per_face: bool = False, surfaces=None):
+    """DEA at every lab pose in one call: :func:`pfdea.contact.solve_trajectory` of both bodies posed
+    by ``T_lab_mr`` (frame ``k`` is ``poses[k]``), with the patella's facet labels.
+
+    Parameters
+    ----------
+    subject : CohortSubject
+    poses : list of dict
+        From :func:`lab_poses` (at least one).
+    material : pfdea.contact.Material, optional
+        Default: chapter 5's (:data:`CHAPTER5_MATERIAL`).
+    method : {"ray", "seed"}
+    per_face : bool
+        Also keep the per-face arrays (``Trajectory.stress``, ``partner`` ...).
+    surfaces : dict, optional
+        ``{"patella": ..., "femur": ...}`` with ``cartilage`` (and, for the patella, ``labels``)
+        attributes to solve instead of the subject's model (the lesion surfaces of
+        :func:`pfdea.aims.lesions.subject_surfaces`).
+
+    Returns
+    -------
+    pfdea.contact.Trajectory
+        Frames in the femur's MR frame (centres of pressure included).
+
+    Examples
+    --------
+    >>> from pfdea.synth.example import example_cohort_dir
+    >>> d = example_cohort_dir()
+    >>> s = load_subject(d, "s04", "control", "R")
+    >>> traj = pose_trajectory(s, lab_poses(s, read_phantom_truth(d)["s04"], percents=[0, 50]))
+    >>> traj.n_frames, traj.facets.facet.tolist()[:3]
+    (6, ['lateral', 'medial', 'total'])
+    """
+    from pfdea.contact import Material, solve_trajectory
+
+    if not poses:
+        raise InputError(f"subject {subject.id}: no poses to solve")
+    material = Material(**CHAPTER5_MATERIAL) if material is None else material
+    if surfaces is None:
+        patella, femur = subject.model.patella, subject.model.femur
+        labels = patella.facet_labels
+    else:
+        patella, femur = surfaces["patella"], surfaces["femur"]
+        labels = np.asarray(patella.labels).astype(str)
+    T_lab = {b: np.stack([pose["T_lab_mr"][b] for pose in poses]) for b in BODIES}
+    return solve_trajectory(patella.cartilage, femur.cartilage, material, (T_lab["patella"], T_lab["femur"]),
+                            labels=labels, per_face=per_face, progress=False, method=method)
+
+
+def trajectory_facet_rows(subject: CohortSubject, poses: list[dict], trajectory) -> pd.DataFrame:
+    """The facet rows of :func:`subject_contact` from a :func:`pose_trajectory` of ``poses``."""
+    f = trajectory.facets
+    at = pd.DataFrame([{"trial": p["trial"], "time_pct": p["time_pct"], "frame": p["frame"]} for p in poses])
+    head = at.iloc[f.frame.to_numpy()].reset_index(drop=True)
+    return pd.concat([head.assign(subject_id=subject.id, group=subject.group, side=subject.side)[
+        ["subject_id", "group", "side", "trial", "time_pct", "frame"]],
+        f[["facet", "area_mm2", "mean_mpa", "peak_mpa", "force_n", "n_faces", "n_over_thickness"]]
+        .reset_index(drop=True)], axis=1)
+
+
+def trajectory_maps(poses: list[dict], trajectory) -> dict:
+    """time_pct -> per-face stress averaged over the trials, from a ``per_face`` :func:`pose_trajectory`."""
+    maps = {}
+    for key in dict.fromkeys(p["time_pct"] for p in poses):
+        frames = [k for k, p in enumerate(poses) if p["time_pct"] == key]
+        maps[key] = sum((trajectory.stress[k] for k in frames), 0.0) / len(frames)
+    return maps
+
+
 def subject_contact(subject: CohortSubject, poses: list[dict], material=None, method: str = "ray"):
-    """DEA at each pose: facet rows and the per-face stress averaged over trials.
+    """DEA at each pose (:func:`pose_trajectory`): facet rows and the per-face stress averaged over trials.
 
     Parameters
     ----------
@@ -328,27 +398,10 @@ def subject_contact(subject: CohortSubject, poses: list[dict], material=None, me
     >>> sorted(maps), facets.facet.tolist()[:3]
     ([50], ['lateral', 'medial', 'total'])
     """
-    from pfdea.contact import Material, solve
-    from pfdea.facets import summarize
-
-    material = Material(**CHAPTER5_MATERIAL) if material is None else material
-    patella, femur = subject.model.patella, subject.model.femur
-    rows, sums, counts = [], {}, {}
-    for pose in poses:
-        T = pose["T_lab_mr"]
-        res = solve(patella.cartilage.transformed(T["patella"]), femur.cartilage.transformed(T["femur"]),
-                    material, method=method)
-        table = summarize(res, patella.facet_labels)
-        for r in table.itertuples(index=False):
-            rows.append({"subject_id": subject.id, "group": subject.group, "side": subject.side,
-                         "trial": pose["trial"], "time_pct": pose["time_pct"], "frame": pose["frame"],
-                         "facet": r.facet, "area_mm2": r.area_mm2, "mean_mpa": r.mean_mpa,
-                         "peak_mpa": r.peak_mpa, "force_n": r.force_n, "n_faces": r.n_faces,
-                         "n_over_thickness": r.n_over_thickness})
-        key = pose["time_pct"]
-        sums[key] = sums.get(key, 0.0) + res.stress
-        counts[key] = counts.get(key, 0) + 1
-    return pd.DataFrame(rows), {k: sums[k] / counts[k] for k in sums}
+    if not poses:
+        return pd.DataFrame(), {}
+    traj = pose_trajectory(subject, poses, material, method, per_face=True)
+    return trajectory_facet_rows(subject, poses, traj), trajectory_maps(poses, traj)
 
 
 def subject_kinematics(subject: CohortSubject, poses: list[dict]) -> pd.DataFrame:

@@ -111,7 +111,7 @@ def lesion_rows(subject, surfaces: dict) -> pd.DataFrame:
 
 
 def lesion_contact(subject, poses: list[dict], surfaces: dict, material=None, method: str = "ray"):
-    """Lesion-aware DEA at each pose (the lesion-aware arm of the study).
+    """Lesion-aware DEA at each pose, all poses solved as one trajectory (:func:`pfdea.aims.gait.pose_trajectory`).
 
     Parameters
     ----------
@@ -133,31 +133,21 @@ def lesion_contact(subject, poses: list[dict], surfaces: dict, material=None, me
     maps : dict
         time_pct -> stress per face of the patellar lesion-aware surface, averaged over trials.
     """
-    from pfdea.contact import solve
-    from pfdea.facets import summarize
     from pfdea.lesions import exposed_load
 
     material = _materials(BONE_LAYER)[1] if material is None else material
     p_surf, f_surf = surfaces["patella"], surfaces["femur"]
     labels = np.asarray(p_surf.labels).astype(str)
     ids = {"subject_id": subject.id, "group": subject.group, "side": subject.side}
-    rows, exposed, sums, counts = [], [], {}, {}
-    for pose in poses:
-        T = pose["T_lab_mr"]
-        res = solve(p_surf.cartilage.transformed(T["patella"]), f_surf.cartilage.transformed(T["femur"]),
-                    material, method=method)
+    traj = _gait.pose_trajectory(subject, poses, material, method, per_face=True, surfaces=surfaces)
+    exposed = []
+    for k, pose in enumerate(poses):
         at = {"trial": pose["trial"], "time_pct": pose["time_pct"], "frame": pose["frame"]}
-        for r in summarize(res, labels).itertuples(index=False):
-            rows.append({**ids, **at, "facet": r.facet, "area_mm2": r.area_mm2, "mean_mpa": r.mean_mpa,
-                         "peak_mpa": r.peak_mpa, "force_n": r.force_n, "n_faces": r.n_faces,
-                         "n_over_thickness": r.n_over_thickness})
-        exposed.append(exposed_load(res, p_surf, f_surf, labels=labels).assign(**ids, **at))
-        sums[pose["time_pct"]] = sums.get(pose["time_pct"], 0.0) + res.stress
-        counts[pose["time_pct"]] = counts.get(pose["time_pct"], 0) + 1
+        exposed.append(exposed_load(traj, p_surf, f_surf, labels=labels, frame=k).assign(**ids, **at))
     exposed = pd.concat(exposed, ignore_index=True)
     exposed = exposed[list(ids) + ["trial", "time_pct", "frame"]
                       + [c for c in exposed.columns if c not in (*ids, "trial", "time_pct", "frame")]]
-    return pd.DataFrame(rows), exposed, {k: sums[k] / counts[k] for k in sums}
+    return _gait.trajectory_facet_rows(subject, poses, traj), exposed, _gait.trajectory_maps(poses, traj)
 
 
 @dataclass
