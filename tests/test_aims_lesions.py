@@ -149,14 +149,12 @@ def test_study_build_on_the_example_cohort():
     la = fs[fs.model == "lesion_aware"]
     assert len(co) == len(la)
     # without lesions the lesion surfaces are the articular ones: the controls' exposed-bone model
-    # (same material, solved pose by pose) gives the cartilage-only numbers (solved as trajectories)
-    # to rounding
+    # (same material, solved the same way) gives exactly the cartilage-only numbers
     eb = fs[fs.model == "exposed_bone"]
     cols = ["area_mm2", "mean_mpa", "peak_mpa", "force_n"]
     ctrl = co.group == "control"
     assert ctrl.any()
-    np.testing.assert_allclose(co[ctrl][cols].to_numpy(), eb[eb.group == "control"][cols].to_numpy(),
-                               rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(co[ctrl][cols].to_numpy(), eb[eb.group == "control"][cols].to_numpy())
     # with lesions the bare bone adds springs: never less force on an OA knee
     oa_tot = (co.group == "oa") & (co.facet == "total")
     assert (eb[(eb.group == "oa") & (eb.facet == "total")].force_n.to_numpy()
