@@ -389,7 +389,8 @@ class EmbreeIndex:
             Farthest distance searched (double precision, after refinement).
         exact_rays : callable
             ``exact_rays(rows) -> (origins, directions)`` in float64 for those rows (the rays the
-            refinement intersects; ``rays32`` is their single-precision copy).
+            refinement intersects; ``rays32`` is their single-precision counterpart, rounded or
+            computed in float32, each origin well within :attr:`backoff` of the exact one).
         facing_normals : callable or "against_ray", optional
             ``facing_normals(rows, directions) -> (m, 3)``; when given, only triangles with
             ``facing . n_tri < 0`` are hits, the others are passed through.  ``"against_ray"``
