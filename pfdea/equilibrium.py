@@ -682,7 +682,7 @@ def seat(patella, femur, material, force_n=None, dofs: str = "translation", *, l
     tol : float
         Force tolerance as a fraction of the net external force (default :data:`FORCE_TOL`, 0.1 %).
     max_evaluations : int
-        Contact solves allowed.
+        Contact solves allowed (per stage, see below).
     max_travel_mm, max_rotation_deg : float
         Largest motion from the starting pose accepted.
     solve_kwargs : dict, optional
@@ -700,6 +700,15 @@ def seat(patella, femur, material, force_n=None, dofs: str = "translation", *, l
     SeatingError
         No convergence, no contact can carry the load, motion beyond the limits, or a patellar
         tendon in compression; the message gives the residual.
+
+    Notes
+    -----
+    With ``dofs="all"`` and a tendon, the solve can end on a floating equilibrium: the tendon
+    balancing the loads with the patella off the femur (1 of the 400 seated Monte Carlo draws of
+    notebook 07 did).  The patella is then seated by continuation: the translations alone from the
+    start, then every degree of freedom from that seated pose (each stage with ``max_evaluations``
+    contact solves); the result says so in its warnings.  Only when no stage finds contact is
+    :class:`SeatingError` raised.
 
     Examples
     --------
@@ -749,28 +758,34 @@ def seat(patella, femur, material, force_n=None, dofs: str = "translation", *, l
     if solve_kwargs is not None and not isinstance(solve_kwargs, dict):
         raise InputError(f"solve_kwargs: expected a dict of pfdea.contact.solve arguments, got "
                          f"{type(solve_kwargs).__name__}")
-    S = _Seater(patella, femur, material, method, max_depth_mm, force, couple, loads, tendon, femur_frame,
-                patella_frame, dofs, tol, solve_kwargs)
-    x0 = np.zeros(S.n_x)
-    st = S.evaluate(x0)
-    if tendon is not None:
-        # starting tension: balance the loads along the tendon with the starting contact force
-        F_e, _, _ = S.external(x0)
-        u = (tendon.tibia_point - (S.T0[:3, :3] @ tendon.patella_point + S.T0[:3, 3])) / S.length0
-        x0[-1] = max(-u @ (F_e + st.F_c), 0.0) / S.W
-        S.best = None
-        st = S.restate(x0, st.result, st.F_c, st.M_c)
-    if st.result.force_n <= 0:
-        x0, st = _approach(S, x0, max_travel_mm)
-    if tendon is not None:
-        # length scale of the tendon equation: a length error worth the force it would make in contact
-        k = np.linalg.norm(S.contact_jacobian(st)[:3, :3], 2)
-        S.length_scale = S.W / max(k, 1e-9)
-        S.best = st
+    def seater(which):
+        return _Seater(patella, femur, material, method, max_depth_mm, force, couple, loads, tendon, femur_frame,
+                       patella_frame, which, tol, solve_kwargs)
+
+    S = seater(dofs)
+    x0, st = _start(S, np.zeros(S.n_x), tendon, max_travel_mm)
     steps = _run(S, x0, max_evaluations, first=st)
+    notes = []
+    if dofs == "all" and S.best.result.force_n <= 0 and tendon is not None:
+        # a floating equilibrium (the tendon balancing the loads with no contact): seat the
+        # translations first, then every degree of freedom from there
+        St = seater("translation")
+        x0, st = _start(St, np.zeros(St.n_x), tendon, max_travel_mm)
+        t_steps = _run(St, x0, max_evaluations, first=st)
+        if St.best.result.force_n > 0:
+            x = np.zeros(S.n_x)
+            x[:3], x[-1] = St.best.x[:3], St.best.x[-1]
+            used = S.evaluations + St.evaluations
+            S.best, S.evaluations = None, 0                # each stage has max_evaluations
+            x0, st = _start(S, x, None, max_travel_mm)
+            steps += t_steps + _run(S, x0, max_evaluations, first=st)
+            S.evaluations += used
+            notes.append(f"the first solve ended on a floating equilibrium (no contact; the tendon balancing "
+                         f"the loads): seated by continuation, translations first, then every degree of "
+                         f"freedom from there")
     best = S.best
     _raise_unless_seated(S, best, max_travel_mm, max_rotation_deg)
-    notes = [f"contact at the seated pose: {w}" for w in getattr(best.result, "warnings", ())]
+    notes += [f"contact at the seated pose: {w}" for w in getattr(best.result, "warnings", ())]
     if best.result.n_over_thickness:
         notes.append(f"{best.result.n_over_thickness} springs are compressed beyond the total cartilage "
                      f"thickness at the seated pose: the load is more than the cartilage layer can take in "
@@ -787,6 +802,28 @@ def seat(patella, femur, material, force_n=None, dofs: str = "translation", *, l
         moment_residual_nmm=float(np.linalg.norm(best.M_c + best.M_ext)),
         tension_n=float(T) if tendon is not None else None, center=o, evaluations=S.evaluations, tolerance=tol,
         warnings=tuple(notes))
+
+
+def _start(S: _Seater, x0, tendon, max_travel_mm):
+    """``(x0, state)`` to start the solve from: the starting tendon tension (``tendon`` given), in
+    contact (:func:`_approach` when there is none), with the tendon equation's length scale set."""
+    x0 = np.array(x0, dtype=float)
+    st = S.evaluate(x0)
+    if tendon is not None:
+        # starting tension: balance the loads along the tendon with the starting contact force
+        F_e, _, _ = S.external(x0)
+        u = (tendon.tibia_point - (S.T0[:3, :3] @ tendon.patella_point + S.T0[:3, 3])) / S.length0
+        x0[-1] = max(-u @ (F_e + st.F_c), 0.0) / S.W
+        S.best = None
+        st = S.restate(x0, st.result, st.F_c, st.M_c)
+    if st.result.force_n <= 0:
+        x0, st = _approach(S, x0, max_travel_mm)
+    if S.tendon is not None:
+        # length scale of the tendon equation: a length error worth the force it would make in contact
+        k = np.linalg.norm(S.contact_jacobian(st)[:3, :3], 2)
+        S.length_scale = S.W / max(k, 1e-9)
+        S.best = st
+    return x0, st
 
 
 def _run(S: _Seater, x0, max_evaluations, first=None):

@@ -297,3 +297,28 @@ def test_a_load_beyond_the_cartilage_is_seated_with_a_warning():
     with pytest.warns(UserWarning, match="beyond the total cartilage thickness"):
         s = seat(_lift(big_sphere, 0.5), big_layer, MATERIAL, [0.0, 0.0, -load])
     assert s.result.n_over_thickness > 0 and any("beyond" in w for w in s.warnings)
+
+
+def test_a_floating_equilibrium_is_seated_by_continuation(phantom_raw_2mm):
+    # Appendix C draw 182 at 0_neutral (notebook 07's seeds): seated with every DOF free, the first
+    # solve ends with the tendon balancing the rig loads and the patella off the femur.  The
+    # continuation (translations first) must reach the seated pose of the unperturbed start, which
+    # with all DOFs free does not depend on the start (notebook 07: every other draw lands there)
+    from pfdea.aims import seating, sensitivity, validation
+
+    folder = phantom_raw_2mm / "specimens" / "specimen_1"
+    model = validation.load_specimen(folder)
+    pose = validation.position_pose(model, folder / "positions" / "0_neutral")
+    T, T_tibia = pose["T_femur_patella"], pose["T_femur_tibia"]
+    tendon = seating.tendon_geometry(model, T, T_tibia)
+    draws = sensitivity.draw_perturbations(200, 0.7, 0.9, 0)
+    c = draws.loc[draws.draw == 182, list(sensitivity.PERTURBATION_AXES)].to_numpy()[0]
+    delta = sensitivity.perturbation(c[:3], c[3:], sensitivity.patella_centre(model, T), sensitivity.femoral_axes(model))
+    seated, info = seating.seat_pose(model, delta @ T, T_tibia, "all", tendon=tendon)
+    nominal, info0 = seating.seat_pose(model, T, T_tibia, "all", tendon=tendon)
+    assert info["converged"] and info0["converged"] and seated.result.force_n > 0
+    assert "floating equilibrium" in info["warnings"] and "continuation" in info["warnings"]
+    assert "floating" not in info0["warnings"]
+    A, B = np.asarray(info["T_seated"]), np.asarray(info0["T_seated"])
+    assert np.linalg.norm(A[:3, 3] - B[:3, 3]) < 1e-2 and np.abs(A[:3, :3] - B[:3, :3]).max() < 1e-3
+    assert info["residual_pct"] <= 100 * FORCE_TOL

@@ -455,7 +455,8 @@ def seated_monte_carlo(model, poses: dict, tibia_poses: dict, sd_mm=0.7, sd_deg=
         ``position, draw, dx_mm ... rz_deg, converged, moved_mm, moved_deg, to_nominal_mm,
         to_nominal_deg`` (patellar frame of the seated draw vs the seated nominal), then the facet
         rows of :func:`pfdea.aims.sensitivity.facet_summary` (NaN when the seating failed),
-        ``error``.
+        ``error`` and ``warnings`` (the seating's, as :func:`seat_pose`; e.g. a draw seated by
+        continuation after a floating equilibrium).
 
     Examples
     --------
@@ -514,6 +515,7 @@ def seated_monte_carlo(model, poses: dict, tibia_poses: dict, sd_mm=0.7, sd_deg=
             for k, (name, v) in enumerate(head.items()):
                 summ.insert(k, name, v)
             summ["error"] = info["error"]
+            summ["warnings"] = info["warnings"]
             rows.append(summ)
             bar.update()
     bar.close()
