@@ -9,7 +9,8 @@ Printed in one run, so that every ratio compares timings of the same process on 
 
   - ``embree``: :func:`pfdea.contact.solve` as a user calls it (default ray method and engine);
   - ``floor``: a bare ``RaycastingScene.cast_rays`` of the same rays, repeated back to back (what
-    the engine cannot beat);
+    the engine cannot beat), timed in blocks alternating with those of ``embree`` so that a busy
+    spell of the host falls on both;
   - ``cast_in_solve``: the same bare cast timed inside ``embree`` (the solve's own call of it). Embree
     casts on all cores through TBB, whose worker threads are still spinning when casts follow each
     other at once but must be woken when other work ran in between, as in any solve: on the 2-core
@@ -58,6 +59,23 @@ def _median_ms(fn, repeats: int, warm_up: bool = True) -> float:
         fn()
         times.append(time.perf_counter() - t0)
     return 1e3 * float(np.median(times))
+
+
+def _interleaved_ms(fns: dict, repeats: int, rounds: int = 10) -> dict:
+    """Median wall time (ms) of each callable over about ``repeats`` calls, timed in ``rounds``
+    alternating blocks (after one warm-up call each), so that a busy spell of the host falls on
+    all of them alike and their ratio stays put."""
+    for fn in fns.values():
+        fn()
+    samples = {name: [] for name in fns}
+    per = max(1, repeats // rounds)
+    for _ in range(rounds):
+        for name, fn in fns.items():
+            for _ in range(per):
+                t0 = time.perf_counter()
+                fn()
+                samples[name].append(time.perf_counter() - t0)
+    return {name: 1e3 * float(np.median(v)) for name, v in samples.items()}
 
 
 def _floor(patella, femur):
@@ -170,8 +188,8 @@ def pose_row(case, patella, femur, repeats, trimesh_repeats) -> dict:
     embree = solve(patella, femur, material, engine="embree")
     exact = solve(patella, femur, material, engine="exact")
     times = {
-        "embree": _median_ms(lambda: solve(patella, femur, material), repeats),
-        "floor": _median_ms(_floor(patella, femur), repeats),
+        **_interleaved_ms({"embree": lambda: solve(patella, femur, material), "floor": _floor(patella, femur)},
+                          repeats),
         "cast_in_solve": cast_in_solve_ms(patella, femur, material, repeats),
         "exact": _median_ms(lambda: solve(patella, femur, material, engine="exact"), max(1, repeats // 10)),
         "seed": _median_ms(lambda: solve(patella, femur, material, method="seed"), max(1, repeats // 10)),
