@@ -264,7 +264,7 @@ class LesionMap:
 
 
 def find_lesions(articular, bone, thickness, facets=None, thin_fraction: float = DEFAULT_THIN_FRACTION,
-                 reach_mm: float | None = None, min_area_mm2: float = 0.0) -> LesionMap:
+                 reach_mm: float | None = None, min_area_mm2: float = 0.0, subchondral=None) -> LesionMap:
     """Full-thickness lesions and thinning of an articular cartilage on its bone (module docstring).
 
     Parameters
@@ -286,6 +286,13 @@ def find_lesions(articular, bone, thickness, facets=None, thin_fraction: float =
     min_area_mm2 : float
         Lesions of this area (mm^2) or less are not reported (their bone still counts in the
         facet's articular region).  Default 0: every hole with bare bone under it.
+    subchondral : trimesh.Trimesh, optional
+        The rest of the cartilage solid (:attr:`pfdea.model.Body.subchondral`), normals out of the
+        cartilage.  A split by normals (the femoral sphere rule, seed B.1.1) can put part of a
+        lesion's wall on this side; a bone ray that leaves the cartilage through such a face is
+        covered too (without it, the bare bone under a wall counts as lesion: femoral phantom
+        lesions came out 31-52 % too large).  Its faces that the rays enter (the deep surface)
+        change nothing.
 
     Returns
     -------
@@ -369,13 +376,20 @@ def find_lesions(articular, bone, thickness, facets=None, thin_fraction: float =
     if len(cand) == 0:
         raise InputError(f"articular: no articular face lies within reach_mm={reach:g} of the bone; "
                          f"are the two meshes in the same frame and units?")
-    t_hit, f_hit = first_hits(RayIndex.build(a_tri), b_centres[cand], b_normals[cand], reach,
-                              facing_normals=-b_normals[cand])
+    walls = np.zeros((0, 3, 3))
+    if subchondral is not None:
+        walls = np.asarray(check_mesh(subchondral, "subchondral").triangles)
+    t_hit, f_hit = first_hits(RayIndex.build(np.concatenate([a_tri, walls])), b_centres[cand], b_normals[cand],
+                              reach, facing_normals=-b_normals[cand])
     covered = np.zeros(n_bone, dtype=bool)
     covering = np.full(n_bone, -1, dtype=np.int64)
     ok = np.isfinite(t_hit)
     covered[cand[ok]] = True
     covering[cand[ok]] = f_hit[ok]
+    by_wall = np.flatnonzero(covering >= len(a_tri))
+    if len(by_wall):
+        # covered through a wall face of the subchondral side: the nearest articular face covers it
+        covering[by_wall] = cKDTree(a_centres).query(b_centres[by_wall], k=1)[1]
 
     # -- articular boundary loops: margin (longest loop of each piece) or hole
     a_top = _topology(articular)
@@ -548,7 +562,8 @@ def contact_surface(articular, bone, thickness, facets=None, name: str = "cartil
     lesions : LesionMap, optional
         Reuse a detection made on the same ``articular`` and ``bone`` (it is not recomputed).
     **find_kwargs
-        Passed to :func:`find_lesions` (``thin_fraction``, ``reach_mm``, ``min_area_mm2``).
+        Passed to :func:`find_lesions` (``thin_fraction``, ``reach_mm``, ``min_area_mm2``,
+        ``subchondral``).
 
     Returns
     -------

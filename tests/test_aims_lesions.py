@@ -141,6 +141,11 @@ def test_study_build_on_the_example_cohort():
     oa_pat = areas[(areas.group == "oa") & (areas.body == "patella")]
     assert (oa_pat.lesion_area_mm2 > 0).all()
     assert np.allclose(oa_pat.lesion_area_mm2, oa_pat.stated_area_mm2, rtol=0.15)
+    # femoral lesions too: their crater walls lie partly on the subchondral side of the sphere-rule
+    # split (find_lesions' subchondral argument); without it they came out 31-52 % too large
+    oa_fem = areas[(areas.group == "oa") & (areas.body == "femur") & (areas.stated_n > 0)]
+    assert len(oa_fem) >= 1 and (oa_fem.lesion_area_mm2 > 0).all()
+    assert np.allclose(oa_fem.lesion_area_mm2, oa_fem.stated_area_mm2, rtol=0.15)
     comp = st["04_lesion_comparison"]
     assert len(comp) == 6 and np.isfinite(comp.filter(like="cohens_d").to_numpy()).all()
     # the cartilage-only arm is Aim 3's own computation (pfdea.aims.gait.subject_contact)

@@ -530,6 +530,13 @@ def test_tables_and_bad_arguments(femur_plate, patella_plate):
     les = lesion_table({"s01": m}, which="lesions")
     assert les.subject.tolist() == ["s01"] and les.area_mm2.iloc[0] == m.lesion_area_mm2
     assert m.summary(subject="s01").columns[0] == "subject"
+    with pytest.raises(InputError, match="subchondral"):
+        find_lesions(art, bone, t, subchondral="not a mesh")
+    # a deep surface the bone rays only enter changes nothing
+    deep = trimesh.Trimesh(bone.vertices + [0.0, 0.0, 0.01], np.asarray(bone.faces)[:, ::-1], process=False)
+    again = find_lesions(art, bone, t, subchondral=deep)
+    np.testing.assert_array_equal(again.lesion, m.lesion)
+    np.testing.assert_array_equal(again.covering_face, m.covering_face)
     with pytest.raises(InputError, match="which"):
         lesion_table({"s01": m}, which="rows")
     with pytest.raises(InputError, match="LesionMap"):

@@ -93,7 +93,8 @@ def subject_surfaces(subject) -> dict:
     for body in _gait.BODIES:
         b = getattr(subject.model, body)
         labels = b.facet_labels if body == "patella" else None
-        out[body] = contact_surface(b.cartilage.surface, b.bone, b.cartilage.thickness, facets=labels, name=body)
+        out[body] = contact_surface(b.cartilage.surface, b.bone, b.cartilage.thickness, facets=labels, name=body,
+                                    subchondral=b.subchondral)
     return out
 
 
