@@ -36,8 +36,9 @@ Every partition is written to a temporary name (``.<name>.<random>.tmp``) and re
 (``os.replace``), so an interrupted run never leaves a half-written partition. Each partition also
 carries its own provenance in the Parquet key-value metadata (``pfdea``: the SHA-256 of its input
 files and of the parameters with the pfdea version); a re-run recomputes a partition only when it is
-missing or either digest changed (a partition written by another pfdea version is recomputed), and rewrites ``_provenance.json`` only when its content changed, so re-running a
-finished batch writes nothing.
+missing or either digest changed (a partition written by another pfdea version is recomputed), and
+rewrites ``_provenance.json`` only when its content changed, so re-running a finished batch writes
+nothing.
 
 A task that fails (a bad input file of one subject) is reported with its subject, trial and the
 reason, the other tasks go on, and :attr:`BatchResult.ok` (the command's exit status) says whether
@@ -487,7 +488,8 @@ def _plan_mc(raw_dir, mc: dict) -> tuple[list[_McTask], dict, dict]:
 
 def run_mc_chunk(task: _McTask, out_dir: str) -> dict:
     """Worker task: Appendix C Monte Carlo draws of one chunk, solved as one trajectory by
-    :func:`pfdea.aims.sensitivity.perturbed_summaries`, written as one partition of ``OUT/_montecarlo``; the rows equal those of
+    :func:`pfdea.aims.sensitivity.perturbed_summaries`, written as one partition of
+    ``OUT/_montecarlo``; the rows equal those of
     :func:`~pfdea.aims.sensitivity.kinematic_uncertainty` for the same draws."""
     from pfdea.aims import sensitivity as sens
 

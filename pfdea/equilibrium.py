@@ -705,9 +705,10 @@ def seat(patella, femur, material, force_n=None, dofs: str = "translation", *, l
     -----
     With ``dofs="all"`` and a tendon, the solve can end on a floating equilibrium: the tendon
     balancing the loads with the patella off the femur (draw 182 at 0_neutral of notebook 07's
-    Monte Carlo did, 1 of its 400 all-DOF seatings).  The patella is then seated by continuation: the translations alone from the
-    start, then every degree of freedom from that seated pose (each stage with ``max_evaluations``
-    contact solves); the result says so in its warnings.  Only when no stage finds contact is
+    Monte Carlo did, 1 of its 400 all-DOF seatings).  The patella is then seated by
+    continuation: the translations alone from the start, then every degree of freedom from that
+    seated pose (each stage with ``max_evaluations`` contact solves); the result says so in its
+    warnings.  Only when no stage finds contact is
     :class:`SeatingError` raised.
 
     Examples

@@ -617,14 +617,15 @@ def contact_surface(articular, bone, thickness, facets=None, name: str = "cartil
                          n_articular=n_art, bone_faces=picked, labels=labels, lesions=lesions)
 
 
-def _exposed_mask(body, n, what):
+def _solved_cartilage(body, n, what) -> Cartilage:
+    """The Cartilage of ``body`` (itself, or a LesionSurface's), checked to have ``n`` faces when given."""
     if isinstance(body, LesionSurface):
         body = body.cartilage
     if not isinstance(body, Cartilage):
         raise InputError(f"{what}: expected a pfdea.contact.Cartilage or LesionSurface, got {type(body).__name__}")
     if n is not None and body.n_faces != n:
         raise InputError(f"{what}: has {body.n_faces} faces, the result {n} (not the surface it was solved with?)")
-    return np.asarray(body.exposed)
+    return body
 
 
 def exposed_load(result, patella, femur, labels=None, frame: int | None = None) -> pd.DataFrame:
@@ -669,15 +670,15 @@ def exposed_load(result, patella, femur, labels=None, frame: int | None = None) 
     n = len(stress)
     if labels is None and isinstance(patella, LesionSurface):
         labels = patella.labels
-    p_exp = _exposed_mask(patella, n, "patella")
-    f_exp = _exposed_mask(femur, None, "femur")
+    p_cart = _solved_cartilage(patella, n, "patella")
+    p_exp, f_exp = np.asarray(p_cart.exposed), np.asarray(_solved_cartilage(femur, None, "femur").exposed)
     if partner.max(initial=-1) >= len(f_exp):
         raise InputError("femur: the result's partners index faces this femur does not have")
     partner_exp = np.where(partner >= 0, f_exp[np.maximum(partner, 0)], False)
     labels = np.full(n, TOTAL, dtype=object) if labels is None else np.asarray(labels, dtype=object)
     if labels.shape != (n,):
         raise InputError(f"labels: shape {labels.shape}, expected ({n},) (one per patellar face)")
-    areas = (patella.cartilage if isinstance(patella, LesionSurface) else patella).areas
+    areas = p_cart.areas
     load = stress * areas
     kinds = {"patella_bone_force_n": p_exp & ~partner_exp, "femur_bone_force_n": ~p_exp & partner_exp,
              "bone_on_bone_force_n": p_exp & partner_exp}

@@ -51,22 +51,16 @@ __all__ = ["run", "pose_row", "cast_in_solve_ms", "lenhart_trajectory", "phantom
 
 def _median_ms(fn, repeats: int, warm_up: bool = True) -> float:
     """Median wall time (ms) of ``repeats`` calls (after one warm-up call unless told otherwise)."""
-    if warm_up:
-        fn()
-    times = []
-    for _ in range(max(1, repeats)):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return 1e3 * float(np.median(times))
+    return _interleaved_ms({"fn": fn}, repeats, rounds=1, warm_up=warm_up)["fn"]
 
 
-def _interleaved_ms(fns: dict, repeats: int, rounds: int = 10) -> dict:
+def _interleaved_ms(fns: dict, repeats: int, rounds: int = 10, warm_up: bool = True) -> dict:
     """Median wall time (ms) of each callable over about ``repeats`` calls, timed in ``rounds``
-    alternating blocks (after one warm-up call each), so that a busy spell of the host falls on
-    all of them alike and their ratio stays put."""
-    for fn in fns.values():
-        fn()
+    alternating blocks (after one warm-up call each unless told otherwise), so that a busy spell of
+    the host falls on all of them alike and their ratio stays put."""
+    if warm_up:
+        for fn in fns.values():
+            fn()
     samples = {name: [] for name in fns}
     per = max(1, repeats // rounds)
     for _ in range(rounds):
