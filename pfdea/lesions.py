@@ -378,7 +378,7 @@ def find_lesions(articular, bone, thickness, facets=None, thin_fraction: float =
                          f"are the two meshes in the same frame and units?")
     walls = np.zeros((0, 3, 3))
     if subchondral is not None:
-        walls = np.asarray(check_mesh(subchondral, "subchondral").triangles)
+        walls = _oriented_walls(check_mesh(subchondral, "subchondral"), bone, b_normals)
     t_hit, f_hit = first_hits(RayIndex.build(np.concatenate([a_tri, walls])), b_centres[cand], b_normals[cand],
                               reach, facing_normals=-b_normals[cand])
     covered = np.zeros(n_bone, dtype=bool)
@@ -615,6 +615,23 @@ def contact_surface(articular, bone, thickness, facets=None, name: str = "cartil
         labels = np.r_[lesions.articular_labels, lesions.bone_labels[picked]]
     return LesionSurface(cartilage=cart, exposed=cart.exposed.copy(), lesion_area_mm2=float(cart.areas[exposed].sum()),
                          n_articular=n_art, bone_faces=picked, labels=labels, lesions=lesions)
+
+
+def _oriented_walls(subchondral, bone, bone_normals) -> np.ndarray:
+    """The triangles of ``subchondral``, refused when its normals point into the cartilage.
+
+    Its deep faces lie on the bone with normals toward it (out of the cartilage): area-weighted,
+    the normals of a sample of faces must oppose the outward normal of the nearest bone face.
+    Turned the other way, every deep face would cover the bone under it and hide every lesion.
+    """
+    centres = np.asarray(subchondral.triangles_center)
+    vote = slice(None, None, max(1, len(centres) // _ORIENTATION_SAMPLES))
+    _, _, foot_face = closest_point_on_surface(bone, centres[vote])
+    toward = np.einsum("ij,ij->i", np.asarray(subchondral.face_normals)[vote], bone_normals[foot_face])
+    if (np.asarray(subchondral.area_faces)[vote] * np.sign(toward)).sum() > 0:
+        raise InputError("subchondral: its face normals point into the cartilage (away from the bone); fix it "
+                         "with pfdea.mesh.orient_away_from(subchondral, articular)")
+    return np.asarray(subchondral.triangles)
 
 
 def _solved_cartilage(body, n, what) -> Cartilage:

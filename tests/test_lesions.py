@@ -537,6 +537,10 @@ def test_tables_and_bad_arguments(femur_plate, patella_plate):
     again = find_lesions(art, bone, t, subchondral=deep)
     np.testing.assert_array_equal(again.lesion, m.lesion)
     np.testing.assert_array_equal(again.covering_face, m.covering_face)
+    # turned into the cartilage it would cover all the bone and hide the lesion: refused
+    inside_out = trimesh.Trimesh(deep.vertices, np.asarray(deep.faces)[:, ::-1], process=False)
+    with pytest.raises(InputError, match="subchondral: its face normals point into the cartilage"):
+        find_lesions(art, bone, t, subchondral=inside_out)
     with pytest.raises(InputError, match="which"):
         lesion_table({"s01": m}, which="rows")
     with pytest.raises(InputError, match="LesionMap"):
