@@ -6,24 +6,25 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.pfdea-installed
 NBVAL := --nbval --nbval-current-env --nbval-sanitize-with tests/nbval_sanitize.cfg
 
-.PHONY: setup syslibs lab phantom report test test-unit test-notebooks bench clean
+.PHONY: setup syslibs lab phantom report test test-unit test-notebooks check-portability record bench clean
 
 setup: syslibs $(STAMP)
 
 syslibs:
 	@bash scripts/check_system_libs.sh
 
-# Re-installs only when pyproject.toml changed since the last install (pip first updates itself:
+# Installs the versions of constraints.txt, those the stored notebook outputs were recorded with.
+# Re-installs only when pyproject.toml or constraints.txt changed since the last install (pip first updates itself:
 # pip 23.2 took 43 s for this install, pip 26.3 25 s).  pip does not byte-compile
 # (its compile does all 10,000 installed files on one core, 20 s); each module is compiled the first
 # time a process of a run imports it, and written beside it for every later process (see below).
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	@# a .venv made before pfdea used open3d-cpu: remove the full build first (both install the package open3d)
 	@if [ "$$(uname -sm)" = "Linux x86_64" ] && $(PY) -m pip show -q open3d >/dev/null 2>&1; then \
 	  echo "replacing open3d by open3d-cpu"; $(PY) -m pip uninstall -q -y open3d; fi
-	$(PY) -m pip install -q --no-compile -e '.[dev]'
+	$(PY) -m pip install -q --no-compile -c constraints.txt -e '.[dev]'
 	@touch $(STAMP)
 
 # The processes that make starts (pfdea, pytest and its workers, notebook kernels, Dask workers)
@@ -37,7 +38,7 @@ unexport PYTHONDONTWRITEBYTECODE
 # listens on localhost only.  LAB_ARGS go to `jupyter lab` (e.g. --no-browser, or --allow-root).
 LAB_ARGS ?=
 lab: setup
-	$(PY) -m pip install -q -e '.[dev,lab]'
+	$(PY) -m pip install -q -c constraints.txt -e '.[dev,lab]'
 	$(VENV)/bin/jupyter lab notebooks/ $(LAB_ARGS)
 
 # Synthetic phantom inputs (specimens + cohort) into data/raw; skipped when already there.
@@ -67,6 +68,17 @@ test-unit: phantom
 
 test-notebooks: phantom
 	$(VENV)/bin/pytest $(NBVAL) notebooks -q $(XDIST)
+
+# The stored notebook outputs and the doctests under other arithmetic paths of this machine (forced
+# OpenBLAS kernels, numpy without its AVX-512 or AVX2 kernels, one thread): about 2 min a setting.
+check-portability: phantom
+	$(PY) scripts/check_portability.py
+
+# Re-record the stored outputs (after a deliberate upgrade of constraints.txt or a change of the
+# generator): re-executes the notebooks in place and records the phantom's SHA-256.
+record: phantom
+	$(VENV)/bin/pfdea report --inplace
+	$(PY) scripts/record_phantom.py
 
 bench: setup
 	$(PY) -m pfdea.bench

@@ -14,8 +14,9 @@ __version__ = "0.1.0"
 
 _SUBMODULES = (
     # the toolkit (flat)
-    "contact", "datasets", "errors", "facets", "frames", "layout", "mesh", "model", "paths", "provenance",
-    "raycast", "registration", "sensor", "stats", "testing", "thickness", "opensim", "equilibrium", "lesions",
+    "arithmetic", "contact", "datasets", "errors", "facets", "frames", "layout", "mesh", "model", "paths", "provenance",
+    "outputs", "raycast", "registration", "sensor", "stats", "testing", "thickness", "opensim", "equilibrium",
+    "lesions",
     # families: the study, the synthetic data, figures and reports, benchmarks; the command line
     "aims", "synth", "viz", "bench", "cli",
 )

@@ -9,6 +9,13 @@ from pfdea.paths import PROCESSED, RAW, REPORTS
 
 
 def _cmd_phantom(args) -> int:
+    from pfdea.arithmetic import fixed_env, is_fixed
+
+    if not is_fixed():
+        # the phantom's meshes depend on the last bits of numpy's and OpenBLAS's CPU-specific kernels:
+        # write them under one fixed arithmetic, so that every machine writes the same files
+        import subprocess
+        return subprocess.run([sys.executable, "-m", "pfdea", *args.argv], env=fixed_env()).returncode
     out = Path(args.out)
     seed = {"seed": args.seed} if args.seed is not None else {}
     if args.cohort:
@@ -18,7 +25,7 @@ def _cmd_phantom(args) -> int:
             return 0
         from pfdea.synth.cohort import write_cohort
         extra = {"n_subjects": args.n_subjects} if args.n_subjects is not None else {}
-        _into_place(out, "cohort", lambda parent: write_cohort(parent, **seed, **extra))
+        write = lambda parent: write_cohort(parent, **seed, **extra)  # noqa: E731
     else:
         if args.n_subjects is not None:
             print("pfdea phantom: --n-subjects needs --cohort", file=sys.stderr)
@@ -28,38 +35,18 @@ def _cmd_phantom(args) -> int:
             print(f"{target} exists; skipped (delete it to regenerate)")
             return 0
         from pfdea.synth.specimens import write_specimens
-        _into_place(out, "specimens", lambda parent: write_specimens(parent, **seed))
+        write = lambda parent: write_specimens(parent, **seed)  # noqa: E731
+    from pfdea.errors import InputError
+
+    try:
+        from pfdea.outputs import write_folder
+
+        write_folder(out, target.name, write, who="pfdea phantom")
+    except InputError as err:
+        print(f"pfdea phantom: {err}", file=sys.stderr)
+        return 2
     print(f"wrote synthetic phantom data to {target}")
     return 0
-
-
-def _into_place(out: Path, part: str, write) -> Path:
-    """``out/<part>``, written by ``write(parent)`` (which writes ``parent/<part>``).
-
-    A new folder appears only complete: it is written into the hidden sibling
-    ``out/.<part>.partial-<pid>`` and renamed into place at the end, so an interrupted run leaves
-    nothing that ``--skip-existing`` would take for data (an error or Ctrl-C removes the partial
-    folder; a killed process leaves it hidden, and the next run says so).  Over an existing
-    folder the files are rewritten in place, as before; other files in it are left alone.
-    """
-    import os
-    import shutil
-
-    target = out / part
-    if target.exists():
-        write(out)
-        return target
-    out.mkdir(parents=True, exist_ok=True)
-    for leftover in sorted(out.glob(f".{part}.partial-*")):
-        print(f"pfdea phantom: {leftover} is left from an interrupted run (safe to delete)", file=sys.stderr)
-    staging = out / f".{part}.partial-{os.getpid()}"
-    shutil.rmtree(staging, ignore_errors=True)
-    try:
-        write(staging)
-        os.rename(staging / part, target)
-    finally:
-        shutil.rmtree(staging, ignore_errors=True)
-    return target
 
 
 def _cmd_report(args) -> int:
@@ -168,7 +155,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     """Entry point of the ``pfdea`` command."""
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
+    args.argv = argv
     return args.func(args)
 
 

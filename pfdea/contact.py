@@ -76,6 +76,10 @@ __all__ = [
 
 #: Log law: above ``d / h = LOG_LAW_LIMIT`` the stress follows the tangent line of the log law.
 LOG_LAW_LIMIT = 0.99
+
+#: Largest elastic modulus :class:`Material` accepts (MPa): 1e6 MPa = 1000 GPa, about diamond's;
+#: beyond it a modulus is a unit error (Pa given as MPa), and E near 1e308 overflows to inf force.
+MAX_MODULUS_MPA = 1e6
 #: Seed B.1.5: ``rangesearch(fcart_Mdl, IC, 6.0)`` radius (mm).
 SEED_SEARCH_RADIUS_MM = 6.0
 #: Seed B.1.5: candidates kept when ``n_p . unit(c_f - c_p) < -0.99`` (the cone along -normal).
@@ -173,6 +177,12 @@ class Cartilage:
         if bad.any():
             raise InputError(f"{name}: {int(bad.sum())} faces have zero area (no normal); clean the mesh first "
                              f"(pfdea.mesh.load removes them)")
+        n_flipped = _inconsistently_wound_edges(faces, len(vertices))
+        if n_flipped:
+            raise InputError(f"{name}: the surface's winding is inconsistent: {n_flipped} edges are shared by two "
+                             f"faces wound the same way, so part of the surface faces into the cartilage and its "
+                             f"faces could carry no contact (area and force silently too low); repair it with "
+                             f"trimesh.repair.fix_winding(mesh) (pfdea.mesh.load does) and check its normals")
         from pfdea.mesh import MIN_CARTILAGE_AREA_MM2, MIN_CARTILAGE_FACES, check_cartilage_size
 
         check_cartilage_size(surface, name,
@@ -375,6 +385,17 @@ class Cartilage:
         return self._root_cache("edge_topology", build)
 
 
+def _inconsistently_wound_edges(faces: np.ndarray, n_vertices: int) -> int:
+    """Edges shared by exactly two faces that traverse it in the same direction (0 when consistent)."""
+    directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2).astype(np.int64)
+    undirected = np.sort(directed, axis=1)
+    _, inverse, count = np.unique(undirected[:, 0] * n_vertices + undirected[:, 1], return_inverse=True,
+                                  return_counts=True)
+    interior = count[inverse] == 2                      # manifold interior edges (boundary/non-manifold skipped)
+    _, same_way = np.unique(directed[interior, 0] * n_vertices + directed[interior, 1], return_counts=True)
+    return int(np.count_nonzero(same_way == 2))
+
+
 def _check_number(owner, name, value):
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise InputError(f"{owner}: {name}={value!r} must be a number")
@@ -473,6 +494,10 @@ class Material:
                 raise InputError(f"Material: {name}={value!r} must be finite")
         if not self.E > 0:
             raise InputError(f"Material: E={self.E!r} MPa must be > 0")
+        if self.E > MAX_MODULUS_MPA:
+            raise InputError(f"Material: E={self.E!r} MPa is beyond any material ({MAX_MODULUS_MPA:g} MPa = "
+                             f"{MAX_MODULUS_MPA / 1e3:g} GPa, diamond's order; cartilage is about 1-15 MPa): is E "
+                             f"in Pa instead of MPa? Stresses and forces would be meaningless or infinite")
         if not 0 < self.nu < 0.5:
             raise InputError(f"Material: nu={self.nu!r} must satisfy 0 < nu < 0.5")
         if self.law not in _LAWS:
@@ -610,6 +635,15 @@ class ContactResult:
         :class:`ContactWarning` is issued and its text kept in ``warnings``.
     warnings : tuple of str
         Warnings issued for this result.
+    status : str
+        What the pose is (set by :func:`solve`): ``"contact"``; ``"beyond_search"`` (contact, with
+        springs missing beyond the search depth); and, with zero area, ``"separated"`` (the bodies
+        are apart by ``gap_mm``) or ``"interpenetrating"`` (the patella lies behind the femoral
+        surface, by ``gap_mm`` < 0, deeper than the search can see: zero is not a measurement, and
+        a :class:`ContactWarning` says so).  ``""`` when not classified.
+    gap_mm : float
+        With zero area: the signed distance of the patellar face closest to the femoral surface
+        (> 0 apart, < 0 behind it); NaN otherwise.
     """
 
     depth: np.ndarray
@@ -628,6 +662,8 @@ class ContactResult:
     max_depth_mm: float = float("nan")
     beyond_search: np.ndarray | None = None
     warnings: tuple = ()
+    status: str = ""
+    gap_mm: float = float("nan")
     area_mm2: float = field(init=False)
     force_n: float = field(init=False)
     force_vector: np.ndarray = field(init=False)
@@ -1094,8 +1130,13 @@ def _assemble(patella, femur, material, rows, depth_s, partner_s, beyond_rows, s
         dense[name] = np.zeros(n, dtype=bool)
         dense[name][where] = True
     notes = ()
+    status, gap = ("beyond_search" if len(beyond_rows) else "contact"), float("nan")
     if len(beyond_rows):
         notes = (_beyond_message(len(beyond_rows), settings["max_depth"]),)
+    elif not len(rows):
+        status, gap = _no_contact_status(patella, femur, settings["max_depth"])
+        if status == "interpenetrating":
+            notes = (_interpenetrating_message(gap, settings["max_depth"]),)
     n_bone = int(np.count_nonzero(h_s == 0)) if material.bone is None else 0
     if n_bone:
         notes += (_bone_on_bone_message(n_bone),)
@@ -1106,7 +1147,29 @@ def _assemble(patella, femur, material, rows, depth_s, partner_s, beyond_rows, s
     return ContactResult._from_springs(
         totals, **dense, areas=patella.areas, centers=patella.centers, normals=patella.normals,
         method=settings["method"], law=material.law, hit_rule=settings["hit_rule"], engine=settings["engine"],
-        max_depth_mm=settings["max_depth"], warnings=notes)
+        max_depth_mm=settings["max_depth"], warnings=notes, status=status, gap_mm=gap)
+
+
+def _no_contact_status(patella: Cartilage, femur: Cartilage, max_depth: float) -> tuple[str, float]:
+    """``("separated", gap)`` or ``("interpenetrating", -depth)`` of a pose without springs: the
+    patellar face centre nearest the femoral surface, on which side of its nearest femoral face
+    (a patella farther than 5 search depths from every femoral face is separated, on either side)."""
+    F, Fn = femur.centers, femur.normals
+    distance, nearest = cKDTree(F).query(patella.centers, k=1)
+    i = int(np.argmin(distance))
+    side = float(np.dot(patella.centers[i] - F[nearest[i]], Fn[nearest[i]]))
+    if side >= 0 or distance[i] > 5.0 * max_depth:
+        return "separated", float(distance[i])
+    # behind the femoral surface: how deep the deepest patellar centre lies below its nearest femoral face
+    behind = np.einsum("ij,ij->i", patella.centers - F[nearest], Fn[nearest])
+    return "interpenetrating", float(behind.min())
+
+
+def _interpenetrating_message(gap: float, max_depth: float) -> str:
+    return (f"no contact found, but the patella lies behind the femoral cartilage surface (up to {-gap:.3g} mm, "
+            f"beyond the search depth max_depth_mm={max_depth:g} mm): the bodies are pushed through each other, "
+            f"and area 0 / force 0 is not a measurement; check the pose (swapped body labels, wrong units, a "
+            f"jump) or raise max_depth_mm (ContactResult.status = 'interpenetrating')")
 
 
 # ------------------------------------------------------------------------------------------------

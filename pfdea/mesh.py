@@ -1046,7 +1046,7 @@ def fit_sphere(points) -> tuple[np.ndarray, float]:
     >>> import numpy as np
     >>> from pfdea.mesh import fit_sphere
     >>> c, r = fit_sphere([[1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, 0, 1], [0, 0, -1]])
-    >>> np.round(c, 9).tolist(), round(r, 9)
+    >>> (np.round(c, 9) + 0.0).tolist(), round(r, 9)     # + 0.0: a -0.0 is round-off too
     ([0.0, 0.0, 0.0], 1.0)
     """
     p = np.asarray(points, dtype=np.float64)

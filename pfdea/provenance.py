@@ -84,10 +84,12 @@ def save_table(
     >>> out.name
     'demo.csv'
     """
+    from .outputs import replace_together, sha256_bytes
+
     out_dir = Path(out_dir) if out_dir is not None else PROCESSED
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / f"{name}.csv"
-    df.to_csv(csv_path, index=False, float_format="%.6g")
+    table = df.to_csv(index=False, float_format="%.6g", lineterminator="\n").encode("utf-8")
     hashed = {}
     for item in inputs:
         item = Path(item)
@@ -96,6 +98,7 @@ def save_table(
             hashed[_relative(f)] = file_sha256(f)
     record = {
         "table": csv_path.name,
+        "table_sha256": sha256_bytes(table),
         "pfdea_version": __version__,
         "python": platform.python_version(),
         "parameters": dict(parameters or {}),
@@ -105,5 +108,42 @@ def save_table(
         "rows": int(len(df)),
         "columns": [str(c) for c in df.columns],
     }
-    (out_dir / f"{name}.json").write_text(json.dumps(record, indent=2, sort_keys=True, default=str) + "\n")
+    # the pair is written together (temporary names, then renames); neither replaces a file pfdea did not write
+    replace_together({csv_path: table,
+                      out_dir / f"{name}.json": json.dumps(record, indent=2, sort_keys=True, default=str) + "\n"})
     return csv_path
+
+
+def read_table(csv_path: str | Path) -> pd.DataFrame:
+    """Read a table written by :func:`save_table`, checking it against its provenance.
+
+    Raises
+    ------
+    InputError
+        The CSV or its provenance JSON is missing or unreadable, or the CSV is not the table the
+        JSON describes (its SHA-256 differs: the pair comes from two different runs, e.g. a run
+        killed while saving, or the CSV was edited by hand).
+
+    Examples
+    --------
+    >>> import tempfile, pandas as pd
+    >>> out = save_table(pd.DataFrame({"a": [1.5]}), "demo", out_dir=tempfile.mkdtemp())
+    >>> read_table(out).a.tolist()
+    [1.5]
+    """
+    csv_path = Path(csv_path)
+    meta_path = csv_path.with_suffix(".json")
+    try:
+        record = json.loads(meta_path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{meta_path}: missing; the table {csv_path.name} has no provenance") from None
+    except ValueError as err:
+        raise InputError(f"{meta_path}: not valid JSON ({err})") from None
+    if not csv_path.is_file():
+        raise InputError(f"{csv_path}: missing (its provenance {meta_path.name} is there)")
+    sha = record.get("table_sha256")
+    if sha is not None and sha != file_sha256(csv_path):
+        raise InputError(f"{csv_path}: does not match its provenance {meta_path.name} (SHA-256 differs): the "
+                         f"table and its provenance come from different runs (a run killed while saving?) or "
+                         f"the table was edited; rerun the notebook or `pfdea run`")
+    return pd.read_csv(csv_path)

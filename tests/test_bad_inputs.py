@@ -401,6 +401,62 @@ def material_text_modulus(tmp_path):
     contact.Material(E="1")
 
 
+@case(r"Material: E=1e\+308 MPa is beyond any material", r"Pa instead of MPa",
+      note="issue 27, before: infinite force")
+def material_absurd_modulus(tmp_path):
+    contact.Material(E=1e308)
+
+
+# ======================================================================== contact (pfdea.contact), issue 27
+@case(r"patella: the surface's winding is inconsistent", r"edges are shared by two faces wound the same way",
+      r"fix_winding", note="issue 27, before: half the area silently")
+def cartilage_inconsistent_winding(tmp_path):
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=20.0)
+    faces = ball.faces.copy()
+    faces[: len(faces) // 2] = faces[: len(faces) // 2, ::-1]
+    contact.Cartilage(trimesh.Trimesh(ball.vertices, faces, process=False), np.ones(len(faces)), name="patella")
+
+
+def _pushed_through(depth_mm):
+    """A flat patellar sheet (normal -z) and a flat femoral sheet (normal +z), the patella lowered by depth_mm."""
+    femur = trimesh.Trimesh(*trimesh.remesh.subdivide_to_size(
+        np.array([[-15, -15, 0], [15, -15, 0], [15, 15, 0], [-15, 15, 0]], float),
+        np.array([[0, 1, 2], [0, 2, 3]]), max_edge=1.0))
+    patella = femur.copy()
+    patella.invert()
+    patella.apply_translation([0.0, 0.0, 1.0 - depth_mm])         # 1 mm apart, then pushed down by depth
+    kw = dict(min_area_mm2=0, min_faces=0)
+    return (contact.Cartilage(patella, np.full(len(patella.faces), 1.5), name="patella", **kw),
+            contact.Cartilage(femur, np.full(len(femur.faces), 1.5), name="femur", **kw))
+
+
+@case(r"no contact found, but the patella lies behind the femoral cartilage surface", r"pushed through each other",
+      r"status = 'interpenetrating'", raises=None, warns=contact.ContactWarning,
+      note="issue 27, before: area 0 and force 0 without a word")
+def contact_pushed_through_beyond_search(tmp_path):
+    patella, femur = _pushed_through(40.0)                             # 39 mm through, search reaches 20 mm
+    result = contact.solve(patella, femur, contact.Material(), max_depth_mm=10.0)
+
+    def check():
+        assert result.area_mm2 == 0 and result.status == "interpenetrating" and result.gap_mm < -10
+        assert result.warnings
+    return check
+
+
+@case(r"no contact found, but the patella lies behind", raises=None, warns=contact.ContactWarning)
+def contact_separated_is_not_flagged(tmp_path):
+    """The counter-case: a patella 1 mm above the femur is 'separated', and says nothing."""
+    import warnings as w
+
+    patella, femur = _pushed_through(0.0)
+    with w.catch_warnings():
+        w.simplefilter("error", contact.ContactWarning)
+        result = contact.solve(patella, femur, contact.Material())
+    assert result.status == "separated" and abs(result.gap_mm - 1.0) < 1e-9 and not result.warnings
+    patella, femur = _pushed_through(40.0)
+    contact.solve(patella, femur, contact.Material())                  # and the pushed-through one warns
+
+
 # ======================================================================== data layout (pfdea.layout)
 # (cases for missing trials, position folder names, subjects.csv cells, DSX units: added with layout.py)
 
@@ -432,6 +488,7 @@ def test_the_table_covers_the_issue():
                    "mesh_in_centimetres_read_as_mm", "mesh_in_inches_read_as_mm", "mesh_duplicated_faces_in_file",
                    "mesh_closed_cartilage_with_holes", "mesh_three_face_cartilage", "transform_scaled",
                    "transform_reflected", "transform_non_rigid_row_major_rows", "material_negative_modulus",
-                   "film_truncated_frame", "film_mirrored_columns", "registration_unrelated_shapes"):
+                   "film_truncated_frame", "film_mirrored_columns", "registration_unrelated_shapes",
+                   "material_absurd_modulus", "cartilage_inconsistent_winding", "contact_pushed_through_beyond_search"):
         assert needed in names
     assert all(c.match for c in CASES), "every case asserts key words of its message"

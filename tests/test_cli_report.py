@@ -18,7 +18,30 @@ def test_help_lists_commands():
         assert cmd in out.stdout
 
 
-def test_phantom_skip_existing(tmp_path, capsys):
+@pytest.fixture
+def fixed_arithmetic(monkeypatch):
+    """As if this process had started under pfdea.arithmetic.fixed_env (so cli.main writes in-process)."""
+    from pfdea.arithmetic import FIXED_MARK
+
+    monkeypatch.setenv(FIXED_MARK, "1")
+
+
+def test_phantom_reruns_itself_under_fixed_arithmetic(tmp_path, monkeypatch):
+    import subprocess as sp
+
+    from pfdea.arithmetic import FIXED_MARK
+
+    monkeypatch.delenv(FIXED_MARK, raising=False)
+    seen = []
+    monkeypatch.setattr(sp, "run", lambda cmd, env: seen.append((cmd, env)) or sp.CompletedProcess(cmd, 3))
+    assert cli.main(["phantom", "--out", str(tmp_path), "--cohort"]) == 3      # the child's exit status
+    (cmd, env), = seen
+    assert cmd[1:] == ["-m", "pfdea", "phantom", "--out", str(tmp_path), "--cohort"]
+    assert env[FIXED_MARK] == "1" and env["OPENBLAS_NUM_THREADS"] == "1"
+    assert not list(tmp_path.iterdir())                                         # nothing written by this process
+
+
+def test_phantom_skip_existing(tmp_path, capsys, fixed_arithmetic):
     spec = tmp_path / "specimens" / "specimen_1"
     spec.mkdir(parents=True)
     (spec / "specimen.json").write_text("{}")
@@ -40,7 +63,7 @@ def _fake_specimens(files):
     return write, calls
 
 
-def test_phantom_folder_appears_only_complete(tmp_path, monkeypatch, capsys):
+def test_phantom_folder_appears_only_complete(tmp_path, monkeypatch, capsys, fixed_arithmetic):
     from pfdea.synth import specimens
 
     write, calls = _fake_specimens(["specimen.json", None, "femur_bone.stl"])
@@ -59,8 +82,32 @@ def test_phantom_folder_appears_only_complete(tmp_path, monkeypatch, capsys):
                                                                                          "specimen.json"]
     assert cli.main(["phantom", "--out", str(tmp_path), "--skip-existing"]) == 0
     assert "skipped" in capsys.readouterr().out and len(calls) == 1
-    assert cli.main(["phantom", "--out", str(tmp_path)]) == 0             # over an existing folder: in place
-    assert calls[-1] == tmp_path
+    assert cli.main(["phantom", "--out", str(tmp_path)]) == 0             # over pfdea's own folder: rewritten
+    assert calls[-1].name.startswith(".specimens.partial-") and len(calls) == 2
+    assert (tmp_path / "specimens" / "specimen_1" / "specimen.json").read_text() == "0"
+
+
+def test_phantom_never_overwrites_a_users_file(tmp_path, monkeypatch, capsys, fixed_arithmetic):
+    """Issue 27: a user's own specimens/specimen_1/ (or an edited phantom file) is never replaced."""
+    from pfdea.synth import specimens
+
+    write, calls = _fake_specimens(["specimen.json", "femur_bone.stl"])
+    monkeypatch.setattr(specimens, "write_specimens", write)
+    own = tmp_path / "specimens" / "specimen_1" / "femur_bone.stl"
+    own.parent.mkdir(parents=True)
+    own.write_text("my segmentation")
+    assert cli.main(["phantom", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert str(own) in err and "not written by pfdea" in err
+    assert own.read_text() == "my segmentation"                            # untouched
+    assert sorted(p.name for p in own.parent.iterdir()) == ["femur_bone.stl"]   # nothing written beside it
+    assert [p.name for p in tmp_path.iterdir()] == ["specimens"]           # no staging left
+
+    own.unlink()
+    assert cli.main(["phantom", "--out", str(tmp_path)]) == 0             # now pfdea writes, and records it
+    (own.parent / "specimen.json").write_text("edited by hand")
+    assert cli.main(["phantom", "--out", str(tmp_path)]) == 2             # an edited file is the user's
+    assert (own.parent / "specimen.json").read_text() == "edited by hand"
 
 
 def test_unknown_command_fails():

@@ -6,7 +6,7 @@ import trimesh
 from trimesh.ray.ray_triangle import RayMeshIntersector
 
 from pfdea import testing
-from pfdea.contact import LOG_LAW_LIMIT, Cartilage, Material, solve
+from pfdea.contact import LOG_LAW_LIMIT, Cartilage, ContactWarning, Material, solve
 from pfdea.errors import InputError
 
 K = Material().K  # (1 - 0.42) / (1.42 * 0.16) = 2.5528...
@@ -416,8 +416,10 @@ def test_far_partners_are_not_reported():
 
     assert BEYOND_SEARCH_FACTOR == 2.0
     patella, femur = testing.flat_on_flat(1.0, depth_mm=25.0)
-    res = solve(patella, femur, Material())
+    with pytest.warns(ContactWarning, match="pushed through each other"):     # issue 27: zero is not silent
+        res = solve(patella, femur, Material())
     assert res.n_beyond_search == 0 and res.area_mm2 == 0.0
+    assert res.status == "interpenetrating" and res.gap_mm == pytest.approx(-25.0, abs=1e-6)
 
 
 @pytest.mark.parametrize("rule, max_depth", [("facing", 10.0), ("first", 20.0)])

@@ -29,6 +29,8 @@ import numpy as np
 import pandas as pd
 
 from pfdea.errors import InputError
+from pfdea.outputs import write_atomic
+from pfdea.provenance import read_table
 from pfdea.paths import NOTEBOOKS, PROCESSED, REPORTS
 
 META_DIR = "_meta"
@@ -144,7 +146,8 @@ def _read(processed: Path, name: str) -> pd.DataFrame:
     if not path.is_file():
         raise FileNotFoundError(path)
     try:
-        return pd.read_csv(path)
+        # with its provenance beside it, the table is checked against it (a pair from two runs is refused)
+        return read_table(path) if path.with_suffix(".json").is_file() else pd.read_csv(path)
     except pd.errors.EmptyDataError:
         return pd.DataFrame()
 
@@ -509,5 +512,5 @@ def write_index(out_dir=REPORTS, processed_dir=PROCESSED, notebooks_dir=NOTEBOOK
         "loaded from the network.</p>"
         + "".join(cards) + "</body></html>\n")
     index = out_dir / "index.html"
-    index.write_text(page, encoding="utf-8")
+    write_atomic(index, page, check_owner=False)     # reports/ is pfdea's own (generated) folder
     return index

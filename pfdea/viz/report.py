@@ -18,6 +18,7 @@ from html.parser import HTMLParser
 from pathlib import Path
 
 from pfdea.errors import InputError
+from pfdea.outputs import write_atomic
 from pfdea.paths import NOTEBOOKS, REPORTS
 from pfdea.viz.landing import META_DIR, key_figure, notebook_paths, thumbnail
 
@@ -192,8 +193,7 @@ def export_html(nb, out_path: str | Path) -> Path:
     if left:
         raise InputError(f"{out_path}: the report would load {len(left)} resource(s) from the network: "
                          f"{left[:3]}")
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    out_path.write_text(body, encoding="utf-8")
+    write_atomic(out_path, body, check_owner=False)     # reports/ is pfdea's own (generated) folder
     return out_path
 
 
@@ -209,8 +209,7 @@ def write_run_record(nb, path: Path, out_dir: Path, seconds: float) -> Path:
               "seconds": round(seconds, 1), "pfdea_version": __version__,
               "thumbnail_png_base64": base64.b64encode(thumbnail(png)).decode() if png else None}
     meta = Path(out_dir) / META_DIR / f"{path.stem}.json"
-    meta.parent.mkdir(parents=True, exist_ok=True)
-    meta.write_text(json.dumps(record, indent=1) + "\n", encoding="utf-8")
+    write_atomic(meta, json.dumps(record, indent=1) + "\n", check_owner=False)
     return meta
 
 
