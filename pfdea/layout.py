@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import json
 import re
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -31,13 +32,14 @@ import numpy as np
 import pandas as pd
 
 from pfdea import _checks
-from pfdea.errors import InputError
+from pfdea.errors import InputError, PfdeaWarning
 
 __all__ = [
     "MESH_SUFFIXES", "ALIGNMENTS", "GROUPS", "BODIES", "FilmPlacement", "Specimen",
     "read_json", "find_mesh", "read_points", "specimen_dir", "read_specimen", "position_name", "parse_position",
     "position_sort_key", "positions", "trial_folders", "trial_folder", "trial_number", "read_trial_inputs",
     "cohort_dir", "read_subjects", "select_subjects", "read_dsx_trial", "read_events", "read_landmarks", "read_truth",
+    "LayoutWarning",
 ]
 
 #: Mesh file suffixes accepted wherever the layout names a mesh, in the order they are looked for.
@@ -517,7 +519,9 @@ def read_dsx_trial(path, max_translation_mm: float = 2000.0) -> dict:
     Returns
     -------
     dict
-        ``frame`` (n,) int, ``time_s`` (n,) or None, ``T_lab_ct`` {body: (n, 4, 4)}.
+        ``frame`` (n,) int, ``time_s`` (n,) or None, ``T_lab_ct`` {body: (n, 4, 4)}, ``warnings``
+        (tuple of str: frames whose pose jumps far from its neighbours, also issued as
+        :class:`LayoutWarning` so that the study's provenance records them).
 
     Examples
     --------
@@ -563,7 +567,49 @@ def read_dsx_trial(path, max_translation_mm: float = 2000.0) -> dict:
     if len(t) and np.abs(t).max() < 2.0 and femur_patella.max() < 2.0:
         raise InputError(f"{path}: every translation is below 2 mm (largest {np.abs(t).max():.4f}); the "
                          f"transforms look like metres - DSX transforms must be in millimetres (x 1000)")
+    out["warnings"] = tuple(_pose_jumps(path, out))
+    for message in out["warnings"]:
+        warnings.warn(message, LayoutWarning, stacklevel=2)
     return out
+
+
+class LayoutWarning(PfdeaWarning):
+    """An input file of the data layout reads, but something in it is implausible."""
+
+
+#: A frame is a jump when a bone lies farther from the midpoint of its two neighbours than this
+#: many times the trial's median such distance (and at least :data:`JUMP_MIN_MM`), or turns into
+#: and out of it by more than this many times the median frame-to-frame rotation (and at least
+#: :data:`JUMP_MIN_DEG`): walking is smooth at the DSX's frame rate, a tracking error is not.
+JUMP_FACTOR = 8.0
+JUMP_MIN_MM = 5.0
+JUMP_MIN_DEG = 5.0
+
+
+def _pose_jumps(path: Path, trial: dict) -> list[str]:
+    """Messages for frames whose pose jumps far from their neighbours (each body of a DSX trial)."""
+    notes = []
+    for body, T in trial["T_lab_ct"].items():
+        if len(T) < 3:
+            continue
+        p = T[:, :3, 3]
+        off_mm = np.linalg.norm(p[1:-1] - 0.5 * (p[:-2] + p[2:]), axis=1)        # frames 1 .. n-2
+        R_step = np.einsum("nji,njk->nik", T[:-1, :3, :3], T[1:, :3, :3])
+        step_deg = np.degrees(np.arccos(np.clip((np.trace(R_step, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)))
+        turn_deg = np.minimum(step_deg[:-1], step_deg[1:])                     # into and out of frames 1 .. n-2
+        # a frame off by x puts its neighbours x/2 from theirs: report the frame, not its neighbours
+        padded = np.r_[0.0, off_mm, 0.0]
+        peak = (off_mm >= padded[:-2]) & (off_mm >= padded[2:])
+        jump = ((peak & (off_mm > max(JUMP_MIN_MM, JUMP_FACTOR * np.median(off_mm))))
+                | (turn_deg > max(JUMP_MIN_DEG, JUMP_FACTOR * np.median(step_deg))))
+        if jump.any():
+            i = np.flatnonzero(jump)
+            frames = trial["frame"][i + 1].tolist()
+            notes.append(f"{path}: the {body} pose jumps at {len(i)} frame(s) {frames[:5]} ({off_mm[i].max():.1f} mm "
+                         f"from its neighbours' midpoint, {turn_deg[i].max():.1f} deg turns; medians "
+                         f"{np.median(off_mm):.2f} mm, {np.median(step_deg):.2f} deg a frame): a tracking or export "
+                         f"error, not motion; results at those frames are implausible")
+    return notes
 
 
 def read_events(path) -> dict:

@@ -5,7 +5,10 @@ run on the same knee, in the same motion, as the tool the field already uses, an
 it frame by frame:
 
 * :func:`read_storage` reads ``.sto`` / ``.mot`` tables (header up to ``endheader``, ``inDegrees``,
-  either column style: ``/jointset/<joint>/<coord>/value`` or the plain ``pf_flex_r``).
+  either column style: ``/jointset/<joint>/<coord>/value`` or the plain ``pf_flex_r``), and
+  :func:`read_body_transforms` the ``<body>_T11`` .. ``<body>_T44`` tables of measured or simulated
+  body poses (JAM's ``input_transforms_file``, e.g. the dynamic-MRI poses shipped in
+  ``pfdea/data/jam_dynamic_mri``).
 * :func:`read_model` reads the bodies, joints (CustomJoint, WeldJoint, PinJoint, SliderJoint), their
   coordinates and offset frames, and the JAM contact meshes and contact forces of a ``.osim`` file
   (XML, parsed with :mod:`xml.etree.ElementTree`; nothing in the file is evaluated).
@@ -41,6 +44,7 @@ from __future__ import annotations
 import math
 import re
 import time as _time
+import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -49,10 +53,12 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from pfdea.errors import InputError
+from pfdea import _checks
+from pfdea.errors import InputError, PfdeaWarning
 
 __all__ = [
     "JAM_QUANTITIES",
+    "BodyTransforms",
     "ContactMeshSettings",
     "ContactModel",
     "ContactSettings",
@@ -60,6 +66,7 @@ __all__ = [
     "Joint",
     "OffsetFrame",
     "OsimModel",
+    "StorageWarning",
     "TransformAxis",
     "body_transform",
     "compare_hit_rules",
@@ -68,6 +75,7 @@ __all__ = [
     "coordinate_values",
     "facet_labels",
     "joint_transform",
+    "read_body_transforms",
     "read_model",
     "read_storage",
     "relative_errors",
@@ -88,6 +96,18 @@ _NAN_SPELLINGS = re.compile(r"^[+-]?(nan(\((ind|snan|qnan)\))?|1\.#(qnan|ind|sna
 _INF_SPELLINGS = re.compile(r"^([+-]?)(inf|infinity|1\.#inf)$", re.IGNORECASE)
 _YES = ("yes", "true")
 _NO = ("no", "false")
+
+
+class StorageWarning(PfdeaWarning):
+    """A storage file was read, but it disagrees with itself (e.g. its header's ``nRows`` is not the
+    number of rows it holds).  The text is also kept in the table's ``attrs["warnings"]``.
+
+    Examples
+    --------
+    >>> from pfdea.errors import PfdeaWarning
+    >>> issubclass(StorageWarning, PfdeaWarning)
+    True
+    """
 
 
 def _cell_value(text: str) -> float:
@@ -132,17 +152,27 @@ def read_storage(path) -> pd.DataFrame:
         One column per label (``time`` first as in the file), float values in the file's units.
         ``df.attrs`` holds ``path``, ``name`` (the first header line), ``header`` (dict of the
         ``key=value`` lines), ``header_lines`` (every header line), ``in_degrees`` (``True`` /
-        ``False`` from ``inDegrees``, ``None`` when the file does not say) and ``column_style``
-        (``"path"``, ``"plain"`` or ``"mixed"``).  ``NaN`` cells (also written ``-nan(ind)``
-        etc.) are kept as NaN: OpenSim writes them for undefined outputs.
+        ``False`` from ``inDegrees``, ``None`` when the file does not say), ``column_style``
+        (``"path"``, ``"plain"`` or ``"mixed"``) and ``warnings`` (list of str, empty when the file
+        agrees with itself).  ``NaN`` cells (also written ``-nan(ind)`` etc.) are kept as NaN:
+        OpenSim writes them for undefined outputs.
 
     Raises
     ------
     InputError
         Naming the file and the line: unreadable or empty file, no ``endheader``, no column
         labels, duplicate labels, a row with a different number of cells than labels (ragged),
-        a cell that is not a number, ``inDegrees`` other than yes/no, or ``nRows`` / ``nColumns``
-        that disagree with the table (a truncated file).
+        a cell that is not a number, ``inDegrees`` other than yes/no, ``nRows`` / ``nColumns``
+        that are not integers.
+
+    Warns
+    -----
+    StorageWarning
+        When the header's ``nRows`` or ``nColumns`` disagrees with what the file holds: the rows
+        and columns present are read (every row is still checked cell by cell, so a cut-off last
+        line is refused as ragged) and the warning, naming the file, the declared and the found
+        count, is also kept in ``attrs["warnings"]``.  Genuine files do this: JAM's dynamic-MRI
+        body transforms declare ``nRows=48`` and hold 60 rows.
 
     Examples
     --------
@@ -223,17 +253,21 @@ def read_storage(path) -> pd.DataFrame:
                     raise InputError(f"{path}, line {j + 1}, column {lab!r}: {cell!r} is not a number") from None
             rows.append(np.array(values))
     data = np.vstack(rows) if rows else np.zeros((0, len(labels)))
-    if "nColumns" in header and _header_int(path, header, "nColumns", line_of) != len(labels):
-        raise InputError(f"{path}: header nColumns={header['nColumns']} but the table has {len(labels)} columns")
-    if "nRows" in header and _header_int(path, header, "nRows", line_of) != len(data):
-        raise InputError(f"{path}: header nRows={header['nRows']} but the table has {len(data)} rows "
-                         f"(truncated or edited file?)")
+    notes = []
+    for key, found, what in (("nColumns", len(labels), "columns"), ("nRows", len(data), "data rows")):
+        if key in header:
+            declared = _header_int(path, header, key, line_of)
+            if declared != found:
+                notes.append(f"{path}, line {line_of[key]}: header {key}={declared} but the file holds {found} "
+                             f"{what}; read the {found} {what} present")
+    for note in notes:
+        warnings.warn(note, StorageWarning, stacklevel=2)
     df = pd.DataFrame(data, columns=labels)
     others = [lab for lab in labels if lab != "time"]
     n_path = sum(lab.startswith("/") for lab in others)
     style = "path" if others and n_path == len(others) else ("plain" if n_path == 0 else "mixed")
     df.attrs.update({"path": str(path), "name": name, "header": header, "header_lines": list(header_lines),
-                     "in_degrees": in_degrees, "column_style": style})
+                     "in_degrees": in_degrees, "column_style": style, "warnings": notes})
     return df
 
 
@@ -320,6 +354,193 @@ def coordinate_values(table: pd.DataFrame, model: OsimModel | None = None, angle
     if angles != "stored":
         df.attrs["in_degrees"] = angles == "deg"
     return df
+
+
+_TRANSFORM_LABEL = re.compile(r"^(.+)_T([1-4])([1-4])$")
+_UNIT_TO_MM = {"m": _M_TO_MM, "mm": 1.0}
+
+
+@dataclass(frozen=True)
+class BodyTransforms:
+    """Body poses over time, from :func:`read_body_transforms`.
+
+    Attributes
+    ----------
+    path : str
+        The file read.
+    time : ndarray, shape (n_frames,)
+        The file's ``time`` column as written (the dynamic-MRI files number their frames 1..60 there:
+        frame numbers, not seconds).
+    poses : dict of str -> ndarray, shape (n_frames, 4, 4)
+        Per body, in file order, ``T_ground_body``: body-frame points (mm) to the file's ground
+        frame (mm), ``p_ground = T @ p_body``.
+    units : str
+        The translation units of the file (``"m"`` or ``"mm"``); ``poses`` are in mm either way.
+    orthonormality : dict of str -> float
+        Per body, the largest ``max |R^T R - I|`` over the frames, as written in the file (before
+        any ``orthonormalize``).
+    warnings : tuple of str
+        The storage warnings of the file (e.g. a header ``nRows`` that disagrees with the rows).
+    """
+
+    path: str
+    time: np.ndarray
+    poses: dict
+    units: str = "m"
+    orthonormality: dict = field(default_factory=dict)
+    warnings: tuple = ()
+
+    @property
+    def bodies(self) -> tuple:
+        """The bodies, in file order."""
+        return tuple(self.poses)
+
+    @property
+    def n_frames(self) -> int:
+        """Number of frames (rows) read."""
+        return len(self.time)
+
+    def __getitem__(self, body: str) -> np.ndarray:
+        if body not in self.poses:
+            raise InputError(f"{self.path}: no body {body!r}; the file has {list(self.poses)}")
+        return self.poses[body]
+
+    def relative(self, to_body: str, from_body: str) -> np.ndarray:
+        """``T_<to_body>_<from_body>`` per frame (mm): ``inv(T_ground_to) @ T_ground_from``.
+
+        Examples
+        --------
+        >>> import warnings
+        >>> from pfdea.datasets import data_path
+        >>> with warnings.catch_warnings():
+        ...     warnings.simplefilter("ignore")          # the genuine header says nRows=48
+        ...     poses = read_body_transforms(data_path("jam_dynamic_mri", "passive_body_transformations.sto"))
+        >>> T_femur_patella = poses.relative("femur_distal_r", "patella_r")
+        >>> T_femur_patella.shape, round(float(np.linalg.norm(T_femur_patella[0, :3, 3])), 1)
+        ((60, 4, 4), 54.6)
+        """
+        T_g_to, T_g_from = self[to_body], self[from_body]
+        R = np.swapaxes(T_g_to[:, :3, :3], 1, 2)
+        out = np.zeros_like(T_g_from)
+        out[:, :3, :3] = R @ T_g_from[:, :3, :3]
+        out[:, :3, 3] = np.einsum("nij,nj->ni", R, T_g_from[:, :3, 3] - T_g_to[:, :3, 3])
+        out[:, 3, 3] = 1.0
+        return out
+
+
+def read_body_transforms(path, units: str = "m", tol: float = 1e-5, orthonormalize: bool = False) -> BodyTransforms:
+    """Read a table of 4x4 body poses (``<body>_T11`` .. ``<body>_T44`` columns) into mm transforms.
+
+    The table is an OpenSim storage file (read with :func:`read_storage`, so a header ``nRows``
+    that disagrees with the rows present gives a :class:`StorageWarning`, kept in ``warnings``)
+    with a ``time`` column and, per body, sixteen columns ``<body>_T<m><n>``: the element of row
+    ``m``, column ``n`` of the body's 4x4 homogeneous transform (row-major, 1-based), as OpenSim
+    JAM's ``JointMechanicsTool`` writes them (``write_transforms_file``) and reads them
+    (``input_transforms_file``).  JAM's dynamic-MRI files (``pfdea/data/jam_dynamic_mri``) are such
+    tables for ``femur_distal_r``, ``tibia_proximal_r`` and ``patella_r``.
+
+    Frame convention: each transform is ``T_ground_body`` (column vectors, ``p_ground = T @ p_body``):
+    it maps points given in the body's frame (the frame of that body in the ``.osim`` model, where its
+    meshes are) into the ground frame of the file.  The files do not say it themselves; this reading is
+    JAM's: ``JointMechanicsTool`` documents ``input_transforms_file`` as "the 4 x 4 transformation
+    matrices for each body in the ground reference frame" and poses the model by giving each body a
+    ground joint whose rotation is ``R[m, n] = <body>_T<m+1><n+1>`` and whose translation is
+    ``<body>_T14, _T24, _T34`` (metres).  The data agree: the last row is ``0 0 0 1`` and the
+    translations (about 0.1 m) are where a body origin lies in an image volume, not offsets between
+    bones.  For the dynamic-MRI files ground is the scanner (image) frame, which is not fixed to any
+    bone (the femur moves in it); use :meth:`BodyTransforms.relative` for one bone in another's frame.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+    units : {"m", "mm"}
+        Units of the translations ``T14, T24, T34`` in the file (OpenSim files are in metres).
+    tol : float
+        Tolerance on ``max |R^T R - I|`` and on the last row (``pfdea._checks.rigid_problem``).  The
+        default, 1e-5, admits the genuine dynamic-MRI files, whose rotations are orthonormal to
+        3.7e-6 (tibia) as written.
+    orthonormalize : bool
+        ``False`` (default): the rotations are returned as written.  ``True``: after the check, each
+        rotation is replaced by the nearest rotation (SVD), so that the poses, and products of them
+        (:meth:`BodyTransforms.relative`), pass pfdea's 1e-6 rigidity checks (e.g.
+        :meth:`ContactModel.solve` with ``T=``); ``orthonormality`` still reports the file's values.
+
+    Returns
+    -------
+    BodyTransforms
+        ``time``, ``poses`` (body -> (n_frames, 4, 4) ``T_ground_body`` in mm), ``orthonormality``,
+        ``warnings``.
+
+    Raises
+    ------
+    InputError
+        Everything :func:`read_storage` refuses (ragged rows, cells that are not numbers, ...), and,
+        naming the file: no ``time`` column, no rows, a column that is not ``<body>_T<m><n>``, a body
+        missing some of its sixteen columns, ``units`` other than m/mm, or a transform that is not
+        rigid (the body, the frame index and its time, and what is wrong).
+
+    Examples
+    --------
+    >>> from pfdea.datasets import data_path
+    >>> from pfdea.opensim import read_body_transforms
+    >>> import warnings
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("ignore")          # the genuine header says nRows=48
+    ...     poses = read_body_transforms(data_path("jam_dynamic_mri", "passive_body_transformations.sto"))
+    >>> poses.bodies, poses.n_frames
+    (('femur_distal_r', 'tibia_proximal_r', 'patella_r'), 60)
+    >>> poses.warnings[0].split(": ", 1)[1]
+    'header nRows=48 but the file holds 60 data rows; read the 60 data rows present'
+    >>> poses["patella_r"][0, :3, 3].round(1).tolist()     # T_ground_patella_r, mm
+    [74.1, 106.6, 110.7]
+    """
+    if units not in _UNIT_TO_MM:
+        raise InputError(f"units={units!r}: use 'm' or 'mm' (the units of the file's translations)")
+    tol = _checks.finite_number(tol, "tol", positive=True)
+    table = read_storage(path)
+    where = table.attrs["path"]
+    if "time" not in table.columns:
+        raise InputError(f"{where}: no 'time' column; a body-transform table has 'time' and <body>_T11 .. _T44")
+    if len(table) == 0:
+        raise InputError(f"{where}: no data rows")
+    columns: dict[str, dict] = {}
+    for col in table.columns:
+        if col == "time":
+            continue
+        m = _TRANSFORM_LABEL.match(str(col))
+        if m is None:
+            raise InputError(f"{where}: column {col!r} is not a body-transform column (<body>_T<m><n>, m, n in 1..4)")
+        body, i, j = m.group(1), int(m.group(2)) - 1, int(m.group(3)) - 1
+        columns.setdefault(body, {})[(i, j)] = col
+    if not columns:
+        raise InputError(f"{where}: no <body>_T<m><n> columns")
+    scale = _UNIT_TO_MM[units]
+    time = table["time"].to_numpy(dtype=float)
+    poses, ortho = {}, {}
+    for body, cells in columns.items():
+        missing = [f"{body}_T{i + 1}{j + 1}" for i in range(4) for j in range(4) if (i, j) not in cells]
+        if missing:
+            raise InputError(f"{where}: body {body!r} lacks columns {missing}")
+        T = np.empty((len(table), 4, 4))
+        for (i, j), col in cells.items():
+            T[:, i, j] = table[col].to_numpy(dtype=float)
+        try:
+            _checks.rigid_stack(T, f"{where}: body {body!r}", tol)
+        except InputError:                            # say which frame, at what time, and what is wrong
+            bad = [(k, p) for k in range(len(T)) if (p := _checks.rigid_problem(T[k], tol)) is not None]
+            k, problem = bad[0]
+            more = f"; {len(bad) - 1} more frames of this body are not" if len(bad) > 1 else ""
+            raise InputError(f"{where}: body {body!r}, frame {k} (time {time[k]:g}) is not a rigid transform: "
+                             f"{problem}{more}") from None
+        R = T[:, :3, :3]
+        ortho[body] = float(np.max(np.abs(np.einsum("nji,njk->nik", R, R) - np.eye(3))))
+        if orthonormalize:
+            U, _, Vt = np.linalg.svd(R)
+            T[:, :3, :3] = U @ Vt                     # det +1: the check above refused reflections
+        T[:, :3, 3] *= scale
+        poses[body] = T
+    return BodyTransforms(path=where, time=time, poses=poses, units=units, orthonormality=ortho,
+                          warnings=tuple(table.attrs["warnings"]))
 
 
 # ================================================================================================
@@ -1244,7 +1465,8 @@ class ContactModel:
         pandas.DataFrame
             ``frame``, ``time`` and the :meth:`frame_stats` columns; ``attrs["settings"]`` holds
             the contact settings, ``attrs["seconds"]`` the run time, ``attrs["warnings"]`` the
-            trajectory's warnings (e.g. springs deeper than ``max_proximity``).
+            states table's warnings (:class:`StorageWarning`) and the trajectory's (e.g. springs
+            deeper than ``max_proximity``).
         """
         table = read_storage(states) if isinstance(states, (str, Path)) else states
         if not isinstance(table, pd.DataFrame):
@@ -1300,7 +1522,7 @@ class ContactModel:
         df.attrs.update({"settings": self.settings.as_dict(), "hit_rule": hit_rule, "engine": traj.engine,
                          "seconds": _time.perf_counter() - t0, "states": table.attrs.get("path"),
                          "model": self.model.path, "meshes": {k: str(v) for k, v in self.mesh_paths.items()},
-                         "warnings": list(traj.warnings)})
+                         "warnings": list(table.attrs.get("warnings", [])) + list(traj.warnings)})
         return df
 
 

@@ -459,6 +459,24 @@ def contact_separated_is_not_flagged(tmp_path):
 
 # ======================================================================== data layout (pfdea.layout)
 # (cases for missing trials, position folder names, subjects.csv cells, DSX units: added with layout.py)
+@case(r"trial_1\.csv: the patella pose jumps at 1 frame", r"not motion", raises=None,
+      warns=__import__("pfdea.layout", fromlist=["LayoutWarning"]).LayoutWarning,
+      note="issue 27, before: a pose 40 mm off its neighbours read as motion")
+def dsx_pose_jump(tmp_path):
+    import pandas as pd
+
+    from pfdea.layout import read_dsx_trial
+    from pfdea.synth.example import example_cohort_dir
+
+    df = pd.read_csv(example_cohort_dir() / "s04" / "dsx" / "trial_1.csv")
+    rows = df.index[df.body == "patella"]
+    df.loc[rows[len(rows) // 2], "t03"] += 40.0                       # one frame 40 mm off
+    df.to_csv(tmp_path / "trial_1.csv", index=False)
+    trial = read_dsx_trial(tmp_path / "trial_1.csv")
+
+    def check():
+        assert len(trial["warnings"]) == 1 and "patella" in trial["warnings"][0]
+    return check
 
 
 # ======================================================================== the test
@@ -489,6 +507,7 @@ def test_the_table_covers_the_issue():
                    "mesh_closed_cartilage_with_holes", "mesh_three_face_cartilage", "transform_scaled",
                    "transform_reflected", "transform_non_rigid_row_major_rows", "material_negative_modulus",
                    "film_truncated_frame", "film_mirrored_columns", "registration_unrelated_shapes",
-                   "material_absurd_modulus", "cartilage_inconsistent_winding", "contact_pushed_through_beyond_search"):
+                   "material_absurd_modulus", "cartilage_inconsistent_winding", "contact_pushed_through_beyond_search",
+                   "dsx_pose_jump"):
         assert needed in names
     assert all(c.match for c in CASES), "every case asserts key words of its message"

@@ -154,12 +154,13 @@ def test_whitespace_separated_storage_and_nan_spellings(tmp_path):
     ("no_endheader", r"no 'endheader' line"),
     ("ragged", r"line 11: 104 cells but 105 column labels \(ragged row\)"),
     ("text_cell", r"line 12, column '/jointset/pf_r/pf_flex_r/value': 'abc' is not a number"),
-    ("rows", r"header nRows=251 but the table has 3 rows"),
     ("degrees", r"inDegrees='maybe'; expected yes or no"),
     ("duplicate", r"duplicate column labels \['time'\]"),
     ("no_labels", r"no column labels after 'endheader'"),
 ])
 def test_malformed_storage_files_name_file_and_line(tmp_path, case, message):
+    # (a header nRows / nColumns that disagrees with the table is read with a warning:
+    # tests/test_faults_opensim.py)
     header, labels, rows = _header_and_rows(STATES, 3)
     header = [h.replace("nRows=251", "nRows=3") for h in header]
     if case == "no_endheader":
@@ -170,8 +171,6 @@ def test_malformed_storage_files_name_file_and_line(tmp_path, case, message):
         cells = rows[2].split("\t")
         cells[labels.split("\t").index("/jointset/pf_r/pf_flex_r/value")] = "abc"
         rows[2] = "\t".join(cells)
-    elif case == "rows":
-        header = [h.replace("nRows=3", "nRows=251") for h in header]
     elif case == "degrees":
         header = [h.replace("inDegrees=no", "inDegrees=maybe") for h in header]
     elif case == "duplicate":
