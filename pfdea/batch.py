@@ -40,9 +40,18 @@ missing or either digest changed (a partition written by another pfdea version i
 rewrites ``_provenance.json`` only when its content changed, so re-running a finished batch writes
 nothing.
 
+A run deletes only partitions it wrote itself (recognised by that ``pfdea`` metadata): those whose
+subject or trial left the plan, and those whose recomputation failed; :attr:`BatchResult.removed`
+lists them and ``pfdea batch`` prints each path. Any other ``*.parquet`` file in ``OUT`` (no
+pfdea metadata, or unreadable) is never deleted or overwritten: it is left alone with a warning in
+:attr:`BatchResult.warnings` and ``_provenance.json`` naming it (a task whose partition's place it
+takes fails and says so).
+
 A task that fails (a bad input file of one subject) is reported with its subject, trial and the
 reason, the other tasks go on, and :attr:`BatchResult.ok` (the command's exit status) says whether
-anything failed. A worker that dies is replaced by Dask and its tasks run again elsewhere.
+anything failed. A worker that dies is replaced by Dask and its tasks run again elsewhere. The
+local cluster (:func:`local_cluster`) talks TLS with temporary credentials on 127.0.0.1 and serves
+no HTTP page.
 
 Examples
 --------
@@ -61,6 +70,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import logging
 import os
 import platform
 import re
@@ -73,6 +83,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from distributed.diagnostics.plugin import SchedulerPlugin, WorkerPlugin
 
 from pfdea import __version__
 from pfdea.errors import InputError, PfdeaWarning
@@ -111,6 +122,7 @@ _META_KEY = b"pfdea"
 _SAFE = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
 _CACHE_SIZE = 4
 _cache: OrderedDict[tuple, object] = OrderedDict()
+_log = logging.getLogger(__name__)
 #: Per-process counts of subject preparations (``loads``) and cache ``hits`` (read by the benchmark).
 cache_stats = {"loads": 0, "hits": 0}
 
@@ -387,8 +399,37 @@ def _partition_meta(path: Path) -> dict | None:
     try:
         meta = pq.read_schema(path).metadata or {}
         return json.loads(meta[_META_KEY])
-    except Exception:  # noqa: BLE001 - an unreadable partition is recomputed
+    except Exception:  # noqa: BLE001 - unreadable: not up to date (and not ours, see _not_ours)
         return None
+
+
+def _not_ours(path: Path, trial: bool = True) -> str | None:
+    """Why ``path`` is not a partition that :func:`run_batch` wrote, or None when it is one.
+
+    A partition of pfdea's is a regular file (not a link) whose Parquet key-value metadata holds
+    the ``pfdea`` entry :func:`run_trial` / :func:`run_mc_chunk` write: a JSON object with a
+    ``digest``, and for a (subject, trial) partition (``trial=True``) the ``subject_id`` and ``trial``
+    that name the file. Anything else is a file of someone else's and is never deleted or overwritten.
+    """
+    import pyarrow.parquet as pq
+
+    if path.is_symlink() or not path.is_file():
+        return "not a regular file"
+    try:
+        meta = pq.read_schema(path).metadata or {}
+    except Exception as err:  # noqa: BLE001 - any file pyarrow cannot read is not one of ours
+        return f"unreadable as Parquet ({type(err).__name__}: {err})"
+    if _META_KEY not in meta:
+        return "no pfdea metadata"
+    try:
+        own = json.loads(meta[_META_KEY])
+    except ValueError:
+        own = None
+    if not isinstance(own, dict) or not isinstance(own.get("digest"), str):
+        return "its pfdea metadata is not that of a pfdea batch partition"
+    if trial and f"{own.get('subject_id')}__{own.get('trial')}.parquet" != path.name:
+        return "its pfdea metadata names another partition"
+    return None
 
 
 def run_trial(task: TrialTask, registration: dict, parameters: dict, out_dir: str) -> dict:
@@ -524,11 +565,15 @@ class BatchResult:
     failed : list of dict
         ``subject_id``, ``trial`` (or the Monte Carlo chunk) and ``reason`` of each failed task.
     removed : list of str
-        Partitions deleted because their subject or trial left the cohort, or their recomputation failed.
+        Partitions deleted because their subject or trial left the cohort, or their recomputation
+        failed. Only partitions pfdea wrote are ever deleted (recognised by their ``pfdea`` Parquet
+        metadata); each deletion is also logged (logger ``pfdea.batch``, level INFO).
     warnings : list of dict
         ``subject_id``, ``trial``, ``partition`` and ``warnings`` (messages) of each computed task
         whose computation warned (its rows are written; the ``*_n_beyond_search`` columns flag
-        the affected frames).
+        the affected frames); and, with ``subject_id`` and ``trial`` None, one entry per
+        ``*.parquet`` file in the output folder that pfdea did not write (no pfdea metadata, or
+        unreadable): it is left alone, and ``partition`` is its path relative to the output folder.
     wall_s : float
     """
 
@@ -558,10 +603,56 @@ def _versions() -> dict:
     return out
 
 
+def _stop_http(server) -> None:
+    """Stop the HTTP server that Dask starts on every scheduler and worker even without a dashboard
+    (its ``/health``, ``/metrics``, ``/info``, ``/json``, ``/proxy`` pages)."""
+    server.http_server.stop()
+    server.services.pop("dashboard", None)            # so that no HTTP port is advertised either
+
+
+class _NoHttpScheduler(SchedulerPlugin):
+    """Scheduler plugin of :func:`local_cluster`: :func:`_stop_http` when the scheduler starts."""
+
+    name = "pfdea-no-http"
+
+    async def start(self, scheduler) -> None:
+        _stop_http(scheduler)
+
+
+class _NoHttpWorker(WorkerPlugin):
+    """Worker plugin of :func:`local_cluster`: :func:`_stop_http` when a worker (or its replacement)
+    starts."""
+
+    name = "pfdea-no-http"
+
+    def setup(self, worker) -> None:
+        _stop_http(worker)
+
+
+def _security():
+    """Dask's temporary TLS credentials (a self-signed key and certificate, in memory)."""
+    from distributed.security import Security
+
+    try:
+        return Security.temporary()
+    except ImportError as err:
+        raise ImportError("pfdea batch: the local Dask cluster is secured with TLS, which needs the "
+                          "'cryptography' package (pip install cryptography); or run with --workers 0 "
+                          "or --scheduler ADDRESS") from err
+
+
 def local_cluster(workers: int | None = None, **kwargs):
     """A ``distributed.LocalCluster`` of worker *processes* (one thread each) listening on
-    127.0.0.1 only (scheduler, workers, and the HTTP/dashboard server on a free loopback port).
-    ``workers`` defaults to the number of cores.
+    127.0.0.1 only, secured with TLS, serving no HTTP page. ``workers`` defaults to the number of
+    cores; ``kwargs`` go to ``LocalCluster`` and override these choices.
+
+    Every connection (client, scheduler, nannies, workers) is ``tls://`` with mutual
+    authentication by Dask's temporary credentials (``distributed.security.Security.temporary()``,
+    created per cluster and kept in memory): another local user cannot connect and run code in the
+    workers. The cluster's ``security`` is that object; ``distributed.Client(cluster)`` uses it.
+    There is no dashboard, and the HTTP servers Dask starts on the scheduler and on every worker
+    anyway (health, metrics and info pages) are stopped; pass ``dashboard_address`` (scheduler) or
+    ``worker_dashboard_address`` to have them.
 
     Its scheduler does not steal work. The trial tasks of a subject follow that subject's
     registration onto the worker that loaded it (:func:`prepared_subject`); Dask cannot see that
@@ -573,8 +664,8 @@ def local_cluster(workers: int | None = None, **kwargs):
     Examples
     --------
     >>> cluster = local_cluster(1)
-    >>> cluster.scheduler_address.startswith("tcp://127.0.0.1:")
-    True
+    >>> cluster.scheduler_address.startswith("tls://127.0.0.1:"), cluster.dashboard_link
+    (True, '')
     >>> cluster.close()
     """
     import dask
@@ -584,8 +675,16 @@ def local_cluster(workers: int | None = None, **kwargs):
     if n < 1:
         raise InputError(f"workers: {workers!r} must be at least 1 (0 runs without Dask)")
     options = {"n_workers": n, "threads_per_worker": 1, "processes": True, "host": "127.0.0.1",
-               "dashboard_address": "127.0.0.1:0", "silence_logs": 40}
+               "protocol": "tls://", "dashboard_address": None, "silence_logs": 40}
     options.update(kwargs)
+    if options.get("security") is None:
+        options["security"] = _security()
+    if options["dashboard_address"] is None:
+        scheduler = dict(options.get("scheduler_kwargs") or {})
+        scheduler["plugins"] = [*scheduler.get("plugins", ()), _NoHttpScheduler()]
+        options["scheduler_kwargs"] = scheduler
+    if options.get("worker_dashboard_address") is None:
+        options["plugins"] = (*options.get("plugins", ()), _NoHttpWorker())
     with dask.config.set({"distributed.scheduler.work-stealing": False}):     # read when the scheduler starts
         return LocalCluster(**options)
 
@@ -593,9 +692,9 @@ def local_cluster(workers: int | None = None, **kwargs):
 def _write_if_changed(path: Path, text: str) -> bool:
     if path.exists() and path.read_text(encoding="utf-8") == text:
         return False
-    tmp = path.parent / f".{path.name}.{uuid.uuid4().hex}.tmp"
-    tmp.write_text(text, encoding="utf-8")
-    os.replace(tmp, path)
+    from pfdea.outputs import write_atomic
+
+    write_atomic(path, text)         # refuses a file of that name that pfdea did not write
     return True
 
 
@@ -616,8 +715,9 @@ def run_batch(raw_dir, out_dir, params=None, *, workers: int | None = None, sche
         Worker processes of a local Dask cluster (default: the number of cores); ``0`` runs every
         task in this process without Dask.
     scheduler : str, optional
-        Address of a running Dask scheduler (``tcp://host:8786``) to use instead of a local cluster.
-        Its workers must see ``raw_dir`` and ``out_dir`` at the same paths (a shared file system).
+        Address of a running Dask scheduler (``tcp://host:8786``) to use instead of a local cluster
+        (its security is Dask's configuration, as the user set it). Its workers must see ``raw_dir``
+        and ``out_dir`` at the same paths (a shared file system).
     client : distributed.Client, optional
         An existing client to use (overrides ``workers`` and ``scheduler``).
     ids : sequence of str, optional
@@ -642,26 +742,32 @@ def run_batch(raw_dir, out_dir, params=None, *, workers: int | None = None, sche
     out.mkdir(parents=True, exist_ok=True)
     result = BatchResult(out_dir=out)
 
-    # decide what is up to date from the partitions' own provenance
+    # decide what is up to date from the partitions' own provenance; a file of someone else's in a
+    # partition's place is never overwritten (the task fails and says so)
     todo, mc_todo = [], []
-    for t in tasks:
-        meta = None if force else _partition_meta(out / t.name)
-        (result.skipped.append(t.name) if meta and meta.get("digest") == t.digest else todo.append(t))
-    for t in mc_tasks:
-        meta = None if force else _partition_meta(out / MONTECARLO / t.name)
-        name = f"{MONTECARLO}/{t.name}"
-        (result.skipped.append(name) if meta and meta.get("digest") == t.digest else mc_todo.append(t))
-    wanted = {t.name for t in tasks}
-    for p in sorted(out.glob("*.parquet")):                     # partitions of subjects no longer here
-        if p.name not in wanted and (ids is None or p.name.split("__")[0] in set(ids)):
-            p.unlink()
-            result.removed.append(p.name)
-    if mc_tasks or (out / MONTECARLO).is_dir():
-        mc_wanted = {t.name for t in mc_tasks}
-        for p in sorted((out / MONTECARLO).glob("*.parquet")) if mc_tasks else []:
-            if p.name not in mc_wanted:
-                p.unlink()
-                result.removed.append(f"{MONTECARLO}/{p.name}")
+    for t in tasks + mc_tasks:
+        trial = isinstance(t, TrialTask)
+        label = _label(t)
+        path = out / label["partition"]
+        reason = _not_ours(path, trial) if path.exists() or path.is_symlink() else None
+        if reason is not None:
+            result.failed.append({**label, "reason": f"{path}: not written by pfdea batch ({reason}), so not "
+                                  "overwritten; move it out of the output folder and run again"})
+        elif not force and (_partition_meta(path) or {}).get("digest") == t.digest:
+            result.skipped.append(label["partition"])
+        else:
+            (todo if trial else mc_todo).append(t)
+    # partitions no longer in the plan (with ``ids``: only those of these subjects); pfdea's only
+    wanted, mc_wanted = {t.name for t in tasks}, {t.name for t in mc_tasks}
+    stale = [(p, True) for p in sorted(out.glob("*.parquet")) if p.name not in wanted]
+    if mc_tasks:
+        stale += [(p, False) for p in sorted((out / MONTECARLO).glob("*.parquet")) if p.name not in mc_wanted]
+    for p, trial in stale:
+        reason = _not_ours(p, trial)
+        if reason is not None:
+            result.warnings.append(_left_alone(out, p, reason))
+        elif not trial or ids is None or (_partition_meta(p) or {}).get("subject_id") in set(ids):
+            _remove(out, p, "no longer in the plan", result)
 
     reports = []          # (label dict, output dict)
     if todo or mc_todo:
@@ -676,18 +782,27 @@ def run_batch(raw_dir, out_dir, params=None, *, workers: int | None = None, sche
                 result.warnings.append({**label, "warnings": r["warnings"]})
         else:
             result.failed.append({**label, "reason": r.get("reason", "unknown error")})
-            stale = out / label["partition"]
-            if stale.exists():                   # an outdated partition must not stay in the table
-                stale.unlink()
-                result.removed.append(label["partition"])
+            path = out / label["partition"]
+            if path.exists() or path.is_symlink():      # an outdated partition must not stay in the table
+                reason = _not_ours(path, not label["partition"].startswith(f"{MONTECARLO}/"))
+                if reason is None:
+                    _remove(out, path, "its recomputation failed", result)
+                else:
+                    result.warnings.append(_left_alone(out, path, reason))
     result.failed.sort(key=lambda f: f["partition"])
     result.warnings.sort(key=lambda f: f["partition"])
     result.computed.sort()
-    if result.warnings:
-        warnings.warn(f"pfdea batch: {len(result.warnings)} computed (subject, trial) results carry warnings "
-                      f"(first: {result.warnings[0]['subject_id']}, {result.warnings[0]['trial']}: "
-                      f"{result.warnings[0]['warnings'][0]}); see BatchResult.warnings and the "
+    warned = [w for w in result.warnings if w["subject_id"] is not None]
+    if warned:
+        warnings.warn(f"pfdea batch: {len(warned)} computed (subject, trial) results carry warnings "
+                      f"(first: {warned[0]['subject_id']}, {warned[0]['trial']}: "
+                      f"{warned[0]['warnings'][0]}); see BatchResult.warnings and the "
                       "*_n_beyond_search / *_n_over_thickness columns", BatchWarning, stacklevel=2)
+    kept = {w["partition"]: w["warnings"][0] for w in result.warnings if w["subject_id"] is None}
+    if kept:
+        warnings.warn(f"pfdea batch: {len(kept)} *.parquet files in {out} were not written by pfdea batch and are "
+                      f"left alone (first: {next(iter(kept.values()))}); see BatchResult.warnings",
+                      BatchWarning, stacklevel=2)
 
     partitions = {}
     for t in tasks:
@@ -697,12 +812,30 @@ def run_batch(raw_dir, out_dir, params=None, *, workers: int | None = None, sche
               "cohort": tasks[0].cohort_dir if tasks else None, "inputs_sha256": inputs,
               "subjects": list(dict.fromkeys(t.subject_id for t in tasks)),
               "partitions": partitions, "failures": result.failed}
+    if kept:
+        record["not_pfdea_files"] = kept
     if mc_tasks:
         record["montecarlo"] = {"parameters": mc_parameters, "inputs_sha256": mc_inputs,
                                 "partitions": {t.name: t.digest for t in mc_tasks}}
     _write_if_changed(out / PROVENANCE, json.dumps(record, indent=2, sort_keys=True, default=str) + "\n")
     result.wall_s = time.perf_counter() - start
     return result
+
+
+def _remove(out: Path, path: Path, why: str, result: BatchResult) -> None:
+    """Delete a partition pfdea wrote (checked by the caller with :func:`_not_ours`), list it in
+    ``result.removed`` and log it."""
+    rel = path.relative_to(out).as_posix()
+    path.unlink()
+    result.removed.append(rel)
+    _log.info("pfdea batch: removed %s (%s)", path, why)
+
+
+def _left_alone(out: Path, path: Path, reason: str) -> dict:
+    """The :attr:`BatchResult.warnings` entry of a file in the output folder that pfdea did not write."""
+    return {"subject_id": None, "trial": None, "partition": path.relative_to(out).as_posix(),
+            "warnings": [f"{path}: not written by pfdea batch ({reason}), so left alone; pandas.read_parquet "
+                         f"of {path.parent} reads it with the partitions: move it elsewhere"]}
 
 
 def _label(t) -> dict:
@@ -743,7 +876,7 @@ def _run_dask(todo, mc_todo, parameters, out, workers, scheduler, client, progre
             own_client = client = Client(scheduler)
         else:
             cluster = local_cluster(workers)
-            own_client = client = Client(cluster)
+            own_client = client = Client(cluster, security=cluster.security)
     try:
         futures, labels, regs = [], {}, {}
         for t in todo:
@@ -857,11 +990,15 @@ def frames_to_facets(frames: pd.DataFrame) -> pd.DataFrame:
 
 
 def report_failures(result: BatchResult, stream=None) -> None:
-    """Print one line per task that warned and per failed task (subject, trial, reason) to
+    """Print one line per removed partition (its path), per warning (of a task: subject, trial,
+    message; of a file left alone: its path) and per failed task (subject, trial, reason) to
     ``stream`` (stderr)."""
     stream = sys.stderr if stream is None else stream
+    for name in result.removed:
+        print(f"pfdea batch: removed {Path(result.out_dir) / name}", file=stream)
     for w in result.warnings:
         for message in w["warnings"]:
-            print(f"pfdea batch: WARNING subject {w['subject_id']}, {w['trial']}: {message}", file=stream)
+            where = f"subject {w['subject_id']}, {w['trial']}" if w["subject_id"] is not None else w["partition"]
+            print(f"pfdea batch: WARNING {where}: {message}", file=stream)
     for f in result.failed:
         print(f"pfdea batch: FAILED subject {f['subject_id']}, {f['trial']}: {f['reason']}", file=stream)

@@ -15,7 +15,8 @@ A file is pfdea's when
    above it lists it with its current SHA-256 (pfdea wrote it and nobody changed it since), or
 2. it is a table with its provenance JSON beside it (``name.csv`` + ``name.json`` whose
    ``"table"`` names the CSV and whose ``"table_sha256"``, when recorded, is the CSV's), or that
-   provenance JSON itself (docs/architecture.md, "Outputs").
+   provenance JSON itself, or a batch's ``_provenance.json`` (docs/architecture.md, "Outputs").
+   (A batch's Parquet partitions are recognised by their own metadata, in :mod:`pfdea.batch`.)
 
 Examples
 --------
@@ -198,7 +199,8 @@ def _provenance_pair(path: Path) -> bool:
             return sha is None or sha == _file_sha256(path)
         if path.suffix == ".json":
             record = json.loads(path.read_text())
-            return isinstance(record, dict) and "pfdea_version" in record and "table" in record
+            return isinstance(record, dict) and (("pfdea_version" in record and "table" in record)
+                                                 or record.get("pfdea") == "batch")
     except (OSError, ValueError):
         return False
     return False

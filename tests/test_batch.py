@@ -96,7 +96,8 @@ def test_killed_worker_still_gives_the_complete_table(serial, cohort, tmp_path):
     client = Client(cluster)
     try:
         pids = client.run(os.getpid)
-        assert all(a.startswith("tcp://127.0.0.1:") for a in pids)       # local only
+        assert all(a.startswith("tls://127.0.0.1:") for a in pids)       # local only, TLS
+        assert client.security is cluster.security
         assert "stealing" not in cluster.scheduler.extensions             # trials stay with their subject
         box = {}
         runner = threading.Thread(target=lambda: box.update(res=batch.run_batch(
@@ -109,6 +110,7 @@ def test_killed_worker_still_gives_the_complete_table(serial, cohort, tmp_path):
         os.kill(next(iter(pids.values())), signal.SIGKILL)               # one worker dies mid-run
         runner.join(300)
         res = box["res"]
+        assert all(w["services"] == {} for w in client.scheduler_info()["workers"].values())   # no HTTP
     finally:
         client.close()
         cluster.close()
