@@ -14,17 +14,21 @@ these axes (see :func:`joint_angles`).
 """
 from __future__ import annotations
 
+import warnings
 from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from pfdea import _checks
-from pfdea.errors import InputError
+from pfdea.errors import InputError, PfdeaWarning
 
 __all__ = [
     "is_rigid", "check_rigid", "invert", "compose", "apply", "rotation", "from_rt",
-    "read_tfm", "from_row_major", "fit_plane", "block_frame", "digitized_cube_faces",
+    "read_tfm", "from_row_major", "fit_plane", "block_frame", "block_fit", "BlockFit", "FrameWarning",
+    "REGISTRATION_CUBE_MM", "MAX_FACE_RMS_MM", "ABSURD_FACE_RMS_MM", "OUTLIER_MIN_MM", "OUTLIER_SIGMAS",
+    "MAX_FACE_COS", "digitized_cube_faces",
     "experimental_pose", "relative_experimental_pose", "chain", "anatomical_frame", "joint_angles",
     "pose_from_joint_angles", "rotation_angle_deg", "nearest_rotation", "LANDMARK_KEYS",
 ]
@@ -303,7 +307,263 @@ def nearest_rotation(M) -> np.ndarray:
     return U @ D @ Vt
 
 
-def block_frame(face_x_pts, face_y_pts, face_z_pts, return_rms: bool = False):
+#: Edge (mm) of the rig's registration cubes (seed 3.1.2.3; the phantom's
+#: ``pfdea.synth.specimens.BLOCK_SIZE_MM``). :func:`block_fit` checks the spread of the digitised
+#: points on each face against it: a 20 mm face digitised in metres spans about 0.02, in inches 0.7.
+REGISTRATION_CUBE_MM = 20.0
+#: Plane-fit RMS (mm) of a cube face above which :func:`block_fit` warns: a digitiser arm reaches
+#: about 0.05 mm on a machined face, an MR segmentation of the cube about 0.15-0.3 mm.
+MAX_FACE_RMS_MM = 0.5
+#: RMS (mm) of a face's points, outliers left out, above which :func:`block_fit` refuses them: the
+#: points do not lie on one flat face.
+ABSURD_FACE_RMS_MM = 2.0
+#: A point is an outlier when it lies farther from its face's plane (fitted without the outliers)
+#: than the larger of OUTLIER_MIN_MM and OUTLIER_SIGMAS robust standard deviations of the face.
+OUTLIER_MIN_MM = 1.0
+OUTLIER_SIGMAS = 6.0
+#: Largest |cos| of the angle between two face normals before :func:`block_fit` warns (a cube's
+#: faces meet at 90 degrees; this is 3 degrees off).
+MAX_FACE_COS = float(np.sin(np.radians(3.0)))
+
+
+class FrameWarning(PfdeaWarning):
+    """A registration-cube frame that may be wrong (noisy or outlying points, faces not square)."""
+
+
+@dataclass(frozen=True)
+class BlockFit:
+    """A registration-cube frame with the diagnostics of its three plane fits (:func:`block_fit`).
+
+    Attributes
+    ----------
+    transform : (4, 4) ndarray
+        ``T_world_block``, as :func:`block_frame` returns it.
+    rms_mm : (3,) ndarray
+        Plane-fit RMS residual of faces x, y, z (mm), over the points the frame was fitted to.
+    max_distance_mm : (3,) ndarray
+        Largest distance of a point from its face's fitted plane (mm), same points.
+    spread_mm : (3,) ndarray
+        Extent of each face's points in their plane (mm): ``sqrt(12 x in-plane variance)``, the
+        diagonal of a rectangle that the points cover evenly.
+    n_points : (3,) ndarray of int
+        Points given per face.
+    outliers : tuple of three int ndarrays
+        Indices (into each face's points) of the points far from their face's plane.
+    max_cos : float
+        Largest ``|n_i . n_j|`` of the three face normals (0 for a perfect cube).
+    dropped_outliers : bool
+        True when the frame was fitted without the outliers (``drop_outliers=True``).
+    warnings : tuple of str
+        The :class:`FrameWarning` messages issued for this fit (empty when plausible).
+    """
+
+    transform: np.ndarray
+    rms_mm: np.ndarray
+    max_distance_mm: np.ndarray
+    spread_mm: np.ndarray
+    n_points: np.ndarray
+    outliers: tuple
+    max_cos: float
+    dropped_outliers: bool = False
+    warnings: tuple = ()
+
+    @property
+    def n_outliers(self) -> tuple:
+        """Outliers per face (x, y, z)."""
+        return tuple(int(len(o)) for o in self.outliers)
+
+    @property
+    def plausible(self) -> bool:
+        """True when no warning was issued."""
+        return not self.warnings
+
+
+def _frame_from_faces(faces, names):
+    """(T_world_block, rms (3,), max distance (3,), max |n_i . n_j|) of three faces' points."""
+    fits = [fit_plane(p, return_rms=True, name=n) for p, n in zip(faces, names)]
+    normals = np.array([f[0] for f in fits])
+    centroids = np.array([f[1] for f in fits])
+    rms = np.array([f[2] for f in fits])
+    dist = np.array([np.abs((p - c) @ n).max() for p, n, c in zip(faces, normals, centroids)])
+    for i in range(3):
+        others = np.vstack([faces[j] for j in range(3) if j != i]).mean(axis=0)
+        if normals[i] @ (others - centroids[i]) < 0:
+            normals[i] = -normals[i]
+    N = normals.T  # columns: inward normals
+    det = np.linalg.det(N)
+    gram = np.abs(normals @ normals.T - np.eye(3)).max()
+    if abs(det) < 0.5 or gram > 0.5:
+        raise InputError(f"block_frame: the three face planes are far from mutually perpendicular "
+                         f"(max |n_i . n_j| = {gram:.3f}); are the faces labelled correctly and adjacent?")
+    if det < 0:
+        N = -N
+    R = nearest_rotation(N)
+    corner = np.linalg.solve(normals, np.einsum("ij,ij->i", normals, centroids))
+    return from_rt(R, corner), rms, dist, float(gram)
+
+
+def _spread(p: np.ndarray) -> float:
+    """Extent (mm) of points in their own plane: ``sqrt(12 x in-plane variance)``, the diagonal of a
+    rectangle they cover evenly (rotation invariant, unlike a bounding box)."""
+    s = np.linalg.svd(p - p.mean(axis=0), compute_uv=False)
+    return float(np.sqrt(12.0 * (s[0] ** 2 + s[1] ** 2) / len(p)))
+
+
+def _face_outliers(p: np.ndarray):
+    """(outlier indices, RMS of the inliers) of one face, from a plane refitted without them."""
+    inliers = np.ones(len(p), dtype=bool)
+    normal, centre = fit_plane(p)
+    for _ in range(20):
+        d = (p - centre) @ normal
+        di = d[inliers]
+        sigma = 1.4826 * float(np.median(np.abs(di - np.median(di))))
+        new = np.abs(d) <= max(OUTLIER_MIN_MM, OUTLIER_SIGMAS * sigma)
+        if np.array_equal(new, inliers) or new.sum() < 3:
+            break
+        try:
+            normal, centre = fit_plane(p[new])
+        except InputError:     # the inliers are collinear: no better plane than all the points
+            break
+        inliers = new
+    d = (p[inliers] - centre) @ normal
+    return np.flatnonzero(~inliers), float(np.sqrt(np.mean(d ** 2)))
+
+
+def _unit_guess(spread: float, edge: float) -> str:
+    factors = {"metres": 1000.0, "centimetres": 10.0, "inches": 25.4}
+    unit = min(factors, key=lambda k: abs(np.log(max(spread, 1e-300) * factors[k] / edge)))
+    return f"they look like {unit} (x {factors[unit]:g} gives {spread * factors[unit]:.3g} mm)"
+
+
+def _block_fit(faces_in, block_size_mm, drop_outliers, name, stacklevel) -> BlockFit:
+    labels = ("face_x_pts", "face_y_pts", "face_z_pts")
+    faces = [_checks.points(p, f"{name}({k})", min_points=3) for p, k in zip(faces_in, labels)]
+    names = [f"{name}({k})" for k in labels]
+    T, rms, dist, gram = _frame_from_faces(faces, names)
+    spread = np.array([_spread(p) for p in faces])
+    found = [_face_outliers(p) for p in faces]
+    outliers = tuple(f[0] for f in found)
+    inlier_rms = np.array([f[1] for f in found])
+    if block_size_mm is not None:
+        edge = float(block_size_mm)
+        if not np.isfinite(edge) or edge <= 0:
+            raise InputError(f"{name}: block_size_mm={block_size_mm!r} must be a positive length (mm) or None")
+        if spread.max() < 0.1 * edge:
+            raise InputError(f"{name}: the digitised points span at most {spread.max():.3g} across a face, "
+                             f"but a face of the {edge:g} mm registration cube spans about {edge:g} mm: "
+                             f"{_unit_guess(float(spread.max()), edge)}; give the points in mm (or pass "
+                             f"block_size_mm=<the cube's edge in mm>)")
+    bad = int(np.argmax(inlier_rms))
+    if inlier_rms[bad] > ABSURD_FACE_RMS_MM:
+        raise InputError(f"{names[bad]}: the points do not lie on one flat face: RMS {inlier_rms[bad]:.3g} mm "
+                         f"from their best plane (outliers left out; a machined cube face is flat to well under "
+                         f"0.1 mm); are the face labels right, and are these points of one face of one cube?")
+    dropped = bool(drop_outliers) and any(len(o) for o in outliers)
+    if dropped:
+        kept = [np.delete(p, o, axis=0) for p, o in zip(faces, outliers)]
+        T, rms, dist, gram = _frame_from_faces(kept, names)
+    messages = []
+    for k, o in enumerate(outliers):
+        if len(o):
+            normal, centre = fit_plane(np.delete(faces[k], o, axis=0))
+            off = np.abs((faces[k][o] - centre) @ normal)
+            shown = ", ".join(str(int(i)) for i in o[:8]) + (", ..." if len(o) > 8 else "")
+            action = ("they were left out of the fit (drop_outliers=True)" if dropped else
+                      "the frame includes them: remove them, or fit with block_fit(..., drop_outliers=True)")
+            how_far = f"{off.max():.3g}" if len(o) == 1 else f"{off.min():.3g}-{off.max():.3g}"
+            messages.append(f"{names[k]}: {len(o)} of {len(faces[k])} points lie {how_far} mm off the face's plane "
+                            f"(outliers; point indices {shown}); {action}")
+    for k in range(3):
+        if rms[k] > MAX_FACE_RMS_MM:
+            messages.append(f"{names[k]}: plane-fit RMS {rms[k]:.3g} mm exceeds {MAX_FACE_RMS_MM:g} mm (a "
+                            f"digitised cube face fits to about 0.05-0.3 mm): the frame may be off by "
+                            f"millimetres; check the points of this face")
+    if gram > MAX_FACE_COS:
+        angle = float(np.degrees(np.arccos(min(gram, 1.0))))
+        messages.append(f"{name}: two face planes meet at {angle:.1f} degrees instead of 90 (max |n_i . n_j| = "
+                        f"{gram:.3f}): a mislabelled face, points of a neighbouring face, or a damaged cube")
+    if block_size_mm is not None:
+        edge = float(block_size_mm)
+        face_max = edge * np.sqrt(2.0)
+        if spread.max() > 3.0 * face_max:
+            k = int(np.argmax(spread))
+            messages.append(f"{names[k]}: the points span {spread[k]:.4g} mm, far more than a face of the {edge:g} mm "
+                            f"cube ({face_max:.3g} mm corner to corner): other units, points of another object, "
+                            f"or block_size_mm is not the cube's edge")
+        for k in range(3):
+            if 0.1 * edge > spread[k] and spread.max() >= 0.1 * edge:
+                messages.append(f"{names[k]}: the points span only {spread[k]:.3g} mm of the {edge:g} mm face: "
+                                f"its plane, hence the frame's axes, is poorly determined; spread them over the face")
+    for message in messages:
+        warnings.warn(message, FrameWarning, stacklevel=stacklevel)
+    return BlockFit(transform=T, rms_mm=rms, max_distance_mm=dist, spread_mm=spread,
+                    n_points=np.array([len(p) for p in faces]), outliers=outliers, max_cos=gram,
+                    dropped_outliers=dropped, warnings=tuple(messages))
+
+
+def block_fit(face_x_pts, face_y_pts, face_z_pts, *, block_size_mm: float | None = REGISTRATION_CUBE_MM,
+              drop_outliers: bool = False, name: str = "block_frame") -> BlockFit:
+    """Frame of a registration cube (:func:`block_frame`) with the diagnostics of its plane fits.
+
+    The frame is that of :func:`block_frame` (the same numbers for the same points). Checked:
+
+    * units: the points of the faces must spread over a face of a ``block_size_mm`` cube; when
+      even the widest face spans under a tenth of it the points are in other units (metres:
+      0.02, inches: 0.7 for the rig's 20 mm cube) and :class:`~pfdea.errors.InputError` says which;
+    * flatness: a face whose points, outliers left out, lie more than
+      :data:`ABSURD_FACE_RMS_MM` RMS from a plane is refused; above :data:`MAX_FACE_RMS_MM` RMS
+      (all points) it warns;
+    * outliers: points farther from their face's plane than the larger of :data:`OUTLIER_MIN_MM`
+      and :data:`OUTLIER_SIGMAS` robust SDs, found with the plane refitted without them; reported
+      per face (how many, which, how far) and, with ``drop_outliers``, left out of the frame;
+    * squareness: two face normals more than 3 degrees from perpendicular (:data:`MAX_FACE_COS`);
+    * spread: a face spanning far more than a cube face, or a tenth of it.
+
+    Every finding is a :class:`FrameWarning`, issued and kept in :attr:`BlockFit.warnings`.
+
+    Parameters
+    ----------
+    face_x_pts, face_y_pts, face_z_pts : (N, 3) array_like
+        Points on each face (mm), at least 3 non-collinear per face (see :func:`block_frame`).
+    block_size_mm : float or None
+        Edge of the cube (default :data:`REGISTRATION_CUBE_MM`, the rig's 20 mm); None skips the
+        checks against the cube's size (units, spread).
+    drop_outliers : bool
+        Fit the frame without the outliers (default: report them, fit all the points).
+    name : str
+        What the points are (e.g. the file and body), used in messages.
+
+    Returns
+    -------
+    BlockFit
+
+    Raises
+    ------
+    InputError
+        As :func:`block_frame`, and for points in other units or not on a flat face.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> faces = digitized_cube_faces(np.eye(4), edge_mm=20.0, noise_mm=0.02, seed=1)
+    >>> fit = block_fit(*faces)
+    >>> fit.warnings, fit.n_outliers, bool(fit.rms_mm.max() < 0.03)
+    ((), (0, 0, 0), True)
+    >>> import warnings
+    >>> stray = faces[2].copy(); stray[4] += [0.0, 0.0, 12.0]       # one point 12 mm off face z
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("ignore")
+    ...     bad = block_fit(faces[0], faces[1], stray)
+    >>> bad.n_outliers, bad.outliers[2].tolist()
+    ((0, 0, 1), [4])
+    >>> print(bad.warnings[0][:70])
+    block_frame(face_z_pts): 1 of 50 points lie 12 mm off the face's plane
+    """
+    return _block_fit((face_x_pts, face_y_pts, face_z_pts), block_size_mm, drop_outliers, name, stacklevel=3)
+
+
+def block_frame(face_x_pts, face_y_pts, face_z_pts, return_rms: bool = False, *, return_fit: bool = False,
+                block_size_mm: float | None = REGISTRATION_CUBE_MM, name: str = "block_frame"):
     """Frame of a registration cube from points digitised on three faces that share a corner
     (seed 3.1.2.3, 4.1.1.2, Eq. 4.3-4.4; Fig. 4.6).
 
@@ -320,18 +580,30 @@ def block_frame(face_x_pts, face_y_pts, face_z_pts, return_rms: bool = False):
        gives the same block-fixed frame in MR and in the lab.
     3. orthonormality: the nearest rotation (SVD) to the matrix of the three unit normals.
 
+    The fits are checked as :func:`block_fit` describes (units against the cube's size, flatness,
+    outliers, squareness): points in other units or not on a flat face raise, the rest warns
+    (:class:`FrameWarning`); ``return_fit=True`` returns the :class:`BlockFit` with the residuals
+    and the warnings.
+
     Parameters
     ----------
     face_x_pts, face_y_pts, face_z_pts : (N, 3) array_like
         Points on each face (mm), at least 3 non-collinear per face.
     return_rms : bool
         Also return the three plane-fit RMS residuals (mm).
+    return_fit : bool
+        Return the :class:`BlockFit` (frame, residuals, outliers, warnings) instead.
+    block_size_mm : float or None
+        Edge of the cube (mm) the units are checked against (:func:`block_fit`); None: unchecked.
+    name : str
+        What the points are (e.g. the file and body), used in messages.
 
     Returns
     -------
     T_world_block : (4, 4) ndarray
         Maps block coordinates to the frame of the points (MR or lab).
     rms : (3,) ndarray, only when ``return_rms``
+    fit : BlockFit, only (and alone) when ``return_fit``
 
     Examples
     --------
@@ -345,29 +617,21 @@ def block_frame(face_x_pts, face_y_pts, face_z_pts, return_rms: bool = False):
            [0., 1., 0., 0.],
            [0., 0., 1., 0.],
            [0., 0., 0., 1.]])
+
+    The same points in metres are refused:
+
+    >>> try:
+    ...     block_frame(np.c_[zero, u, v] / 1000, np.c_[u, zero, v] / 1000, np.c_[u, v, zero] / 1000)
+    ... except ValueError as err:
+    ...     print(str(err)[:120])
+    block_frame: the digitised points span at most 0.0139 across a face, but a face of the 20 mm registration cube spans abo
     """
-    faces = [_checks.points(p, f"block_frame({k})", min_points=3)
-             for p, k in zip((face_x_pts, face_y_pts, face_z_pts), ("face_x_pts", "face_y_pts", "face_z_pts"))]
-    fits = [fit_plane(p, return_rms=True, name=f"block_frame(face_{a}_pts)") for p, a in zip(faces, "xyz")]
-    normals = np.array([f[0] for f in fits])
-    centroids = np.array([f[1] for f in fits])
-    rms = np.array([f[2] for f in fits])
-    for i in range(3):
-        others = np.vstack([faces[j] for j in range(3) if j != i]).mean(axis=0)
-        if normals[i] @ (others - centroids[i]) < 0:
-            normals[i] = -normals[i]
-    N = normals.T  # columns: inward normals
-    det = np.linalg.det(N)
-    gram = np.abs(normals @ normals.T - np.eye(3)).max()
-    if abs(det) < 0.5 or gram > 0.5:
-        raise InputError(f"block_frame: the three face planes are far from mutually perpendicular "
-                         f"(max |n_i . n_j| = {gram:.3f}); are the faces labelled correctly and adjacent?")
-    if det < 0:
-        N = -N
-    R = nearest_rotation(N)
-    corner = np.linalg.solve(normals, np.einsum("ij,ij->i", normals, centroids))
-    T = from_rt(R, corner)
-    return (T, rms) if return_rms else T
+    if return_rms and return_fit:
+        raise InputError(f"{name}: ask for return_rms or return_fit, not both (the BlockFit holds rms_mm)")
+    fit = _block_fit((face_x_pts, face_y_pts, face_z_pts), block_size_mm, False, name, stacklevel=3)
+    if return_fit:
+        return fit
+    return (fit.transform, fit.rms_mm) if return_rms else fit.transform
 
 
 def digitized_cube_faces(T_world_block, edge_mm: float = 10.0, n_per_face: int = 50,

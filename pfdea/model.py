@@ -102,6 +102,8 @@ class JointModel:
     shape: object = None
     path: Path | None = None
     film: object = None
+    #: Warnings of the model's building (implausible thickness maps: pfdea.thickness), also issued.
+    warnings: tuple = ()
 
     @property
     def landmarks(self) -> dict:
@@ -138,8 +140,10 @@ class JointModel:
         posterior /= np.linalg.norm(posterior)
         p_art, p_sub = split_patellar_cartilage(meshes["patella_cartilage"], posterior)
         f_art, f_sub = split_femoral_cartilage(meshes["femur_cartilage"])
-        p_t = cartilage_thickness(p_art, meshes["patella_bone"], method=thickness_method)
-        f_t = cartilage_thickness(f_art, meshes["femur_bone"], method=thickness_method)
+        p_t, p_rep = cartilage_thickness(p_art, meshes["patella_bone"], method=thickness_method, return_report=True,
+                                         name=f"{name} patella".strip())
+        f_t, f_rep = cartilage_thickness(f_art, meshes["femur_bone"], method=thickness_method, return_report=True,
+                                         name=f"{name} femur".strip())
         patella = Body("patella", meshes["patella_bone"], meshes["patella_cartilage"],
                        Cartilage(p_art, p_t, name="patella"), p_sub, pl, None, frame)
         patella.facet_labels = np.asarray(label_facets(p_art, frame, side=side))
@@ -153,7 +157,7 @@ class JointModel:
             from pfdea.layout import FilmPlacement
             film = FilmPlacement.from_dict(info["film"], f"{name or 'JointModel'} specimen.json")
         return cls(femur=femur, patella=patella, side=side, tibia=tibia, name=name, info=dict(info or {}),
-                   meshes=dict(meshes), film=film)
+                   meshes=dict(meshes), film=film, warnings=p_rep.warnings + f_rep.warnings)
 
     @classmethod
     def from_directory(cls, path, edge_mm: float | None = None) -> "JointModel":
@@ -213,7 +217,7 @@ def block_frames(points: pd.DataFrame, where: str = "points") -> dict:
     >>> np.allclose(block_frames(df)["femur"], np.eye(4))
     True
     """
-    from pfdea.frames import block_frame
+    from pfdea.frames import block_fit
 
     out = {}
     for body, g in points.groupby("body", sort=True):
@@ -221,7 +225,9 @@ def block_frames(points: pd.DataFrame, where: str = "points") -> dict:
         short = [f for f, p in faces.items() if len(p) < 3]
         if short:
             raise InputError(f"{where}: body {body!r} has fewer than 3 points on face(s) {short}")
-        out[body] = block_frame(faces["x"], faces["y"], faces["z"])
+        # the fit's warnings (units, plane residuals, outliers, squareness) are issued as FrameWarning,
+        # which the study records in its provenance
+        out[body] = block_fit(faces["x"], faces["y"], faces["z"], name=f"{where} ({body} cube)").transform
     return out
 
 

@@ -50,6 +50,23 @@ row or column count, a non-numeric, non-finite or negative cell, a missing or un
 mirrored export read with ``mirror="error"``) raises :class:`~pfdea.errors.InputError` naming the
 file and the line.
 
+Plausibility (:class:`SensorWarning`, kept in :attr:`SensorFrames.warnings`)
+----------------------------------------------------------------------------
+* **Saturation.** A sensel at SATURATION_PRESSURE read the film's ceiling: its true pressure is at
+  least that, so peak, mean and force are underestimated; :func:`read_iscan` counts such sensels
+  per frame and warns (how many, which frames, the saturation, the file), and
+  :func:`facet_metrics` states them for the frame it summarises. A value above
+  :data:`OVER_SATURATION_FACTOR` x the saturation is **physically impossible** for the film and
+  gets its own, loud warning: the pressures, their UNITS or SATURATION_PRESSURE are wrong. pfdea
+  warns rather than refusing the file because it cannot tell which of the two is wrong (a
+  mistyped SATURATION_PRESSURE leaves the pressures, hence every result, correct) and because raw
+  exports are read-only data that a user should not have to edit to read them.
+* **Sensel geometry.** SENSEL_AREA more than 5 % above ROW_SPACING x COL_SPACING (sensels would
+  overlap) or below half of it, a pitch under :data:`MIN_PITCH_MM` or over :data:`MAX_PITCH_MM`, a
+  film whose side exceeds :data:`MAX_FILM_SIDE_MM` (far larger than a knee), and, for a known
+  SENSOR_TYPE (:data:`KNOWN_SENSORS`: the K-Scan 5051), a pitch other than the sensor's or more
+  rows/columns than it has. Area and force scale with the sensel area, so each is a warning.
+
 Film orientation convention
 ---------------------------
 A pressure map is indexed ``[row, col]``. The map is the picture of the **posterior (articular)
@@ -77,11 +94,28 @@ import pandas as pd
 from pfdea.errors import InputError, PfdeaWarning
 
 __all__ = ["SensorFrames", "SensorWarning", "read_iscan", "iter_iscan", "write_iscan", "facet_metrics",
-           "PRESSURE_UNITS_MPA", "LENGTH_UNITS_MM", "AREA_UNITS_MM2"]
+           "PRESSURE_UNITS_MPA", "LENGTH_UNITS_MM", "AREA_UNITS_MM2", "KNOWN_SENSORS",
+           "OVER_SATURATION_FACTOR", "MIN_PITCH_MM", "MAX_PITCH_MM", "MAX_FILM_SIDE_MM"]
 
 
 class SensorWarning(PfdeaWarning):
-    """A film result that may be wrong (for example contact running under blank sensels)."""
+    """A film result that may be wrong (contact running under blank sensels, saturated sensels,
+    pressures beyond saturation, an implausible sensel size)."""
+
+
+#: Pressure above this multiple of the file's SATURATION_PRESSURE cannot be a film reading (5 %
+#: allows for calibration rounding).
+OVER_SATURATION_FACTOR = 1.05
+#: Relative tolerance of "at saturation" (values are written rounded to 6 decimals).
+_SATURATION_RTOL = 1e-6
+#: Sensor types pfdea knows: SENSOR_TYPE (its first word) -> (rows, cols, pitch in mm). The K-Scan
+#: 5051 of the seed (3.1.2.2): 44 x 44 sensels at 1.27 mm.
+KNOWN_SENSORS = {"5051": (44, 44, 1.27)}
+#: Plausible sensel pitch (mm): no pressure film has finer or (for a knee) coarser sensels; outside
+#: this a length unit is wrong (a pitch in cm written as mm gives 0.127).
+MIN_PITCH_MM, MAX_PITCH_MM = 0.2, 20.0
+#: Largest plausible film side (mm) for the patellofemoral joint (the K-Scan 5051 is 55.9 mm square).
+MAX_FILM_SIDE_MM = 300.0
 
 
 #: Pressure unit (lower case, spaces removed) -> factor converting it to MPa.
@@ -178,6 +212,9 @@ class SensorFrames:
         SECONDS_PER_FRAME, when the file gives a number.
     notes : tuple of str
         What the reader did that a user should know (blank sensels, mirroring, a frame subset).
+    warnings : tuple of str
+        The :class:`SensorWarning` messages issued on reading (saturated sensels, pressures beyond
+        saturation, an implausible sensel size; module docstring, "Plausibility").
     """
 
     pressure: np.ndarray
@@ -192,6 +229,7 @@ class SensorFrames:
     mirror_handling: str = "none"
     seconds_per_frame: float | None = None
     notes: tuple = ()
+    warnings: tuple = ()
 
     def __post_init__(self):
         self.pressure = np.asarray(self.pressure, dtype=float)
@@ -214,6 +252,17 @@ class SensorFrames:
     def n_blank(self) -> np.ndarray:
         """Blank sensels per frame (int array, one entry per frame)."""
         return self.blank.reshape(self.n_frames, -1).sum(axis=1)
+
+    @property
+    def saturated(self) -> np.ndarray:
+        """Sensels at or above :attr:`saturation_mpa` (bool, shape of ``pressure``; all False when
+        the file gives no saturation)."""
+        return _at_saturation(self.pressure, self.blank, self.saturation_mpa)
+
+    @property
+    def n_saturated(self) -> np.ndarray:
+        """Sensels at or above :attr:`saturation_mpa` per frame (int array, one entry per frame)."""
+        return self.saturated.reshape(self.n_frames, -1).sum(axis=1)
 
 
 # --------------------------------------------------------------------------------------- parsing
@@ -549,6 +598,88 @@ def _notes(info: _Header, blank: np.ndarray, handling: str, subset: bool) -> tup
     return tuple(notes)
 
 
+def _at_saturation(pressure, blank, saturation, factor: float | None = None) -> np.ndarray:
+    """Sensels at or above the saturation (``factor`` None) or above ``factor`` x saturation."""
+    if saturation is None:
+        return np.zeros(np.shape(pressure), dtype=bool)
+    used = np.where(blank, -np.inf, pressure)
+    if factor is None:
+        return used >= saturation * (1.0 - _SATURATION_RTOL)
+    return used > factor * saturation
+
+
+def _per_frame(counts: np.ndarray, numbers) -> str:
+    hit = [(int(n), int(c)) for n, c in zip(numbers, counts) if c]
+    text = ", ".join(f"Frame {n}: {c}" for n, c in hit[:5])
+    return text + (f", and {len(hit) - 5} more frames" if len(hit) > 5 else "")
+
+
+def _saturation_messages(where: str, pressure, blank, numbers, saturation, n_total=None) -> list:
+    """Warnings on sensels at/above saturation and beyond OVER_SATURATION_FACTOR x saturation."""
+    if saturation is None or not len(pressure):
+        return []
+    n_frames = len(pressure) if n_total is None else n_total
+    at = _at_saturation(pressure, blank, saturation).reshape(len(pressure), -1).sum(axis=1)
+    over_mask = _at_saturation(pressure, blank, saturation, OVER_SATURATION_FACTOR)
+    over = over_mask.reshape(len(pressure), -1).sum(axis=1)
+    messages = []
+    if at.any():
+        messages.append(
+            f"{where}: {int(at.sum())} sensels at or above the saturation pressure {saturation:.6g} MPa "
+            f"(SATURATION_PRESSURE) in {int((at > 0).sum())} of {n_frames} frames ({_per_frame(at, numbers)}): the "
+            f"film saturated there, so their true pressure is unknown (at least the saturation); peak pressure, "
+            f"mean pressure and force are underestimated")
+    if over.any():
+        peak = float(np.max(np.where(over_mask, pressure, 0.0)))
+        messages.append(
+            f"{where}: IMPOSSIBLE PRESSURES: {int(over.sum())} sensels read more than {OVER_SATURATION_FACTOR:g} x "
+            f"the saturation pressure {saturation:.6g} MPa (SATURATION_PRESSURE), up to {peak:.6g} MPa "
+            f"({peak / saturation:.3g} x), in {int((over > 0).sum())} of {n_frames} frames "
+            f"({_per_frame(over, numbers)}); a film cannot read beyond its saturation, so the pressures, their "
+            f"UNITS or SATURATION_PRESSURE are wrong: every result from this file is unreliable until the export "
+            f"is checked")
+    return messages
+
+
+def _geometry_messages(where: str, n_rows: int, n_cols: int, spacing, area: float, sensor_type) -> list:
+    """Warnings on an implausible sensel area, pitch or film size (module docstring)."""
+    messages = []
+    cell = spacing[0] * spacing[1]
+    ratio = area / cell
+    if ratio > 1.05 or ratio < 0.5:
+        messages.append(
+            f"{where}: SENSEL_AREA {area:.6g} mm2 is {ratio:.3g} x ROW_SPACING x COL_SPACING ({spacing[0]:g} x "
+            f"{spacing[1]:g} mm = {cell:.6g} mm2); I-Scan writes the pitch cell's area, so one of them (or its unit) "
+            f"is wrong: contact area and force scale with the sensel area")
+    if min(spacing) < MIN_PITCH_MM or max(spacing) > MAX_PITCH_MM:
+        messages.append(
+            f"{where}: sensel spacing {spacing[0]:g} x {spacing[1]:g} mm is outside the plausible "
+            f"{MIN_PITCH_MM:g}-{MAX_PITCH_MM:g} mm of a pressure film: is the length unit of ROW_SPACING / "
+            f"COL_SPACING right (cm or mm)?")
+    height, width = n_rows * spacing[0], n_cols * spacing[1]
+    if max(height, width) > MAX_FILM_SIDE_MM:
+        messages.append(
+            f"{where}: the film measures {height:.4g} x {width:.4g} mm ({n_rows} x {n_cols} sensels), far larger "
+            f"than a patellofemoral joint (more than {MAX_FILM_SIDE_MM:g} mm): is the spacing's unit right?")
+    key = str(sensor_type or "").split()[0] if str(sensor_type or "").split() else ""
+    if key in KNOWN_SENSORS:
+        rows, cols, pitch = KNOWN_SENSORS[key]
+        if any(abs(s - pitch) > 0.01 * pitch for s in spacing):
+            messages.append(
+                f"{where}: SENSOR_TYPE {key} has a {pitch:g} mm pitch, but the file's spacing is {spacing[0]:g} x "
+                f"{spacing[1]:g} mm: the spacing (or its unit) or the sensor type is wrong")
+        if n_rows > rows or n_cols > cols:
+            messages.append(
+                f"{where}: SENSOR_TYPE {key} has {rows} x {cols} sensels, the file {n_rows} x {n_cols}: not an "
+                f"export of this sensor")
+    return messages
+
+
+def _warn_all(messages, stacklevel: int = 3) -> None:
+    for message in messages:
+        warnings.warn(message, SensorWarning, stacklevel=stacklevel)
+
+
 def _frames_wanted(frames):
     if frames is None:
         return None
@@ -601,7 +732,10 @@ def iter_iscan(path, mirror: str = "error", frames=None) -> Iterator[SensorFrame
     info, blocks = _scan(path, mirror)
     handling = _check_mirror(info, mirror)
     wanted = _frames_wanted(frames)
+    geometry = _header_messages(info)
+    _warn_all(geometry)
     numbers = []
+    saturated = {"at": [], "over": []}  # frame numbers, for the one summary warning at the end
     for number, lineno, rows in blocks:
         numbers.append(number)
         _check_order(info, numbers, lineno)
@@ -610,13 +744,33 @@ def iter_iscan(path, mirror: str = "error", frames=None) -> Iterator[SensorFrame
                 _frame_values(info, number, lineno, rows, mirror)
             continue
         values, blank = _frame_values(info, number, lineno, rows, mirror)
+        found = _saturation_messages(info.name, values[None], blank[None], [number], info.saturation, n_total=1)
+        for message in found:
+            kind = "over" if "IMPOSSIBLE" in message else "at"
+            if not saturated[kind]:  # the first such frame warns; the others are summed up at the end
+                _warn_all([message + "; later frames of this file are counted in their SensorFrames.warnings and "
+                                     "summed up when the file has been read to its end"])
+            saturated[kind].append(number)
         yield SensorFrames(pressure=values[None], spacing_mm=info.spacing, header=dict(info.fields),
                            sensel_area_mm2=float(info.area), saturation_mpa=info.saturation,
                            frame_numbers=np.array([number]), path=info.name, blank=blank[None],
                            mirror=info.mirror, mirror_handling=handling,
                            seconds_per_frame=info.seconds_per_frame,
-                           notes=_notes(info, blank[None], handling, wanted is not None))
+                           notes=_notes(info, blank[None], handling, wanted is not None),
+                           warnings=tuple(geometry + found))
     _check_complete(info, numbers, wanted)
+    n_read = len(numbers) if wanted is None else len(wanted)
+    for kind, what in (("at", "sensels at or above the saturation pressure"),
+                       ("over", "IMPOSSIBLE PRESSURES beyond the saturation pressure")):
+        if len(saturated[kind]) > 1:
+            shown = ", ".join(str(n) for n in saturated[kind][:10]) + (", ..." if len(saturated[kind]) > 10 else "")
+            _warn_all([f"{info.name}: {len(saturated[kind])} of {n_read} frames have {what} "
+                       f"{info.saturation:.6g} MPa (Frames {shown}); see each frame's SensorFrames.warnings"])
+
+
+def _header_messages(info: _Header) -> list:
+    return _geometry_messages(info.name, info.n_rows, info.n_cols, info.spacing, float(info.area),
+                              info.fields.get("SENSOR_TYPE"))
 
 
 def _check_complete(info: _Header, numbers: list, wanted):
@@ -656,7 +810,8 @@ def read_iscan(path, mirror: str = "error", frames=None) -> SensorFrames:
     SensorFrames
         ``.pressure`` (frames x rows x cols, MPa, NaN at blank sensels), ``.blank``,
         ``.spacing_mm`` (row, col), ``.header``, ``.sensel_area_mm2``, ``.saturation_mpa`` (None
-        when absent), ``.frame_numbers``, ``.mirror``, ``.seconds_per_frame``, ``.notes``.
+        when absent), ``.frame_numbers``, ``.mirror``, ``.seconds_per_frame``, ``.notes``,
+        ``.warnings``; ``.n_saturated`` counts the saturated sensels per frame.
 
     Raises
     ------
@@ -665,6 +820,13 @@ def read_iscan(path, mirror: str = "error", frames=None) -> SensorFrames:
         truncated frame, wrong row or column count, non-numeric, non-finite or negative cell,
         frame numbers out of order or disagreeing with START_FRAME/END_FRAME, a mirrored export
         with ``mirror="error"``, requested frames that are not in the file.
+
+    Warns
+    -----
+    SensorWarning
+        Sensels at or above SATURATION_PRESSURE (per frame), pressures beyond
+        :data:`OVER_SATURATION_FACTOR` x saturation (impossible), an implausible sensel area, pitch
+        or film size (module docstring, "Plausibility"); the messages are kept in ``.warnings``.
 
     Examples
     --------
@@ -675,6 +837,16 @@ def read_iscan(path, mirror: str = "error", frames=None) -> SensorFrames:
     >>> frames = read_iscan(p)
     >>> frames.pressure.shape, float(frames.pressure[0, 1, 0]), frames.spacing_mm, int(frames.n_blank[0])
     ((1, 2, 2), 1.0, (1.27, 1.27), 1)
+
+    A sensel at the film's saturation is counted and stated:
+
+    >>> import warnings
+    >>> write_iscan(p, np.array([[0.5, 1.6], [1.0, 0.25]]), saturation_mpa=1.6)
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("ignore")
+    ...     frames = read_iscan(p)
+    >>> int(frames.n_saturated[0]), "1 sensels at or above the saturation pressure 1.6 MPa" in frames.warnings[0]
+    (1, True)
     """
     info, blocks = _scan(path, mirror)
     handling = _check_mirror(info, mirror)
@@ -695,12 +867,15 @@ def read_iscan(path, mirror: str = "error", frames=None) -> SensorFrames:
     shape = (0, info.n_rows, info.n_cols)
     pressure = np.stack(pressure) if pressure else np.empty(shape)
     blank = np.stack(blanks) if blanks else np.zeros(shape, dtype=bool)
+    messages = _header_messages(info) + _saturation_messages(info.name, pressure, blank, kept, info.saturation)
+    _warn_all(messages, stacklevel=3)
     return SensorFrames(pressure=pressure, spacing_mm=info.spacing, header=info.fields,
                         sensel_area_mm2=float(info.area), saturation_mpa=info.saturation,
                         frame_numbers=np.array(kept), path=info.name, blank=blank,
                         mirror=info.mirror, mirror_handling=handling,
                         seconds_per_frame=info.seconds_per_frame,
-                        notes=_notes(info, blank, handling, wanted is not None))
+                        notes=_notes(info, blank, handling, wanted is not None),
+                        warnings=tuple(messages))
 
 
 # --------------------------------------------------------------------------------------- writing
@@ -844,7 +1019,7 @@ def _frame_arrays(frame, spacing_mm, sensel_area_mm2, frame_index):
 
 
 def facet_metrics(frame, medial_fraction, side="R", threshold_mpa=0.0, *, spacing_mm=None,
-                  sensel_area_mm2=None, frame_index=0, extent_mm=None) -> pd.DataFrame:
+                  sensel_area_mm2=None, frame_index=0, extent_mm=None, saturation_mpa=None) -> pd.DataFrame:
     """Per-facet contact area, mean and peak pressure of one film frame, by the seed's boxed division.
 
     The seed (3.1.2.4, Figure 3.3) divides the I-Scan map into a medial and a lateral "box": the
@@ -879,6 +1054,9 @@ def facet_metrics(frame, medial_fraction, side="R", threshold_mpa=0.0, *, spacin
     extent_mm : (float, float), optional
         Film x of the two patellar edges (any order) to use instead of the loaded bounding box,
         for users who marked the patella outline on the film.
+    saturation_mpa : float, optional
+        The film's saturation pressure (MPa); default the SensorFrames' SATURATION_PRESSURE (none
+        for a bare array: then saturation is not checked).
 
     Returns
     -------
@@ -889,7 +1067,10 @@ def facet_metrics(frame, medial_fraction, side="R", threshold_mpa=0.0, *, spacin
         sensels has area, mean, peak and force 0 and a NaN centre of pressure (undefined).
         ``df.attrs`` holds ``n_blank_sensels``, ``n_blank_next_to_contact`` (blank sensels that
         border a loaded one: the contact may continue under them; a :class:`SensorWarning` is
-        issued) and ``warnings`` (the messages).
+        issued), ``saturation_mpa``, ``n_saturated_sensels`` (loaded sensels at or above the
+        saturation: peak, mean and force are then lower bounds; warned),
+        ``n_above_saturation`` (beyond :data:`OVER_SATURATION_FACTOR` x saturation: impossible;
+        warned) and ``warnings`` (the messages, with those of the file's sensel geometry).
 
     Examples
     --------
@@ -946,7 +1127,58 @@ def facet_metrics(frame, medial_fraction, side="R", threshold_mpa=0.0, *, spacin
                      "cop_x": cop[0], "cop_y": cop[1], "cop_z": cop[2]})
     df = pd.DataFrame(rows)
     _state_blanks(df, blank, loaded, frame)
+    _state_saturation(df, pressure, blank, loaded, frame, frame_index, saturation_mpa, threshold_mpa)
+    _state_geometry(df, frame, pressure.shape, (dy, dx), area)
     return df
+
+
+def _frame_label(frame, frame_index) -> str:
+    if isinstance(frame, SensorFrames):
+        return f"{frame.path or 'SensorFrames'}, Frame {int(frame.frame_numbers[frame_index])}"
+    return "pressure map"
+
+
+def _state_saturation(df, pressure, blank, loaded, frame, frame_index, saturation_mpa, threshold_mpa) -> None:
+    """Record (and warn about) saturated and impossible sensels of the frame in ``df.attrs``."""
+    if saturation_mpa is None and isinstance(frame, SensorFrames):
+        saturation_mpa = frame.saturation_mpa
+    if saturation_mpa is not None:
+        saturation_mpa = float(saturation_mpa)
+        if not (np.isfinite(saturation_mpa) and saturation_mpa > 0):
+            raise InputError(f"facet_metrics: saturation_mpa must be a positive pressure (MPa), got {saturation_mpa!r}")
+    at = loaded & _at_saturation(pressure, blank, saturation_mpa)
+    over = loaded & _at_saturation(pressure, blank, saturation_mpa, OVER_SATURATION_FACTOR)
+    df.attrs["saturation_mpa"] = saturation_mpa
+    df.attrs["n_saturated_sensels"] = int(at.sum())
+    df.attrs["n_above_saturation"] = int(over.sum())
+    if saturation_mpa is None:
+        return
+    where = f"facet_metrics({_frame_label(frame, frame_index)})"
+    messages = []
+    if at.any():
+        messages.append(f"{where}: {int(at.sum())} loaded sensels at or above the saturation pressure "
+                        f"{saturation_mpa:.6g} MPa: their true pressure is unknown (at least the saturation), so "
+                        f"peak pressure, mean pressure and force are underestimated (lower bounds)")
+    if over.any():
+        messages.append(f"{where}: IMPOSSIBLE PRESSURES: {int(over.sum())} loaded sensels read more than "
+                        f"{OVER_SATURATION_FACTOR:g} x the saturation pressure {saturation_mpa:.6g} MPa (up to "
+                        f"{float(pressure[over].max()):.6g} MPa); the pressures, their units or the saturation are "
+                        f"wrong, and so is this summary")
+    if threshold_mpa >= saturation_mpa:
+        messages.append(f"{where}: threshold_mpa={threshold_mpa:g} is at or above the saturation pressure "
+                        f"{saturation_mpa:.6g} MPa: no sensel below saturation can count as loaded")
+    df.attrs["warnings"].extend(messages)
+    _warn_all(messages, stacklevel=4)
+
+
+def _state_geometry(df, frame, shape, spacing, area) -> None:
+    """Record the sensel-geometry findings; warn about those the reader has not warned about."""
+    is_film = isinstance(frame, SensorFrames)
+    where = (frame.path or "SensorFrames") if is_film else "facet_metrics(pressure map)"
+    sensor_type = frame.header.get("SENSOR_TYPE") if is_film else None
+    messages = _geometry_messages(where, shape[0], shape[1], spacing, area, sensor_type)
+    df.attrs["warnings"].extend(messages)
+    _warn_all([m for m in messages if not (is_film and m in frame.warnings)], stacklevel=4)
 
 
 def _state_blanks(df: pd.DataFrame, blank: np.ndarray, loaded: np.ndarray, frame) -> None:

@@ -12,34 +12,76 @@ pfdea's ray engine (:mod:`pfdea.raycast`: Embree refined in double precision, or
 Thickness is clamped to ``[min_mm, max_mm]`` (defaults 0.5 and 10.0 mm; the Lenhart notes use 1-10)
 and the clamped faces are reported by :class:`ThicknessReport`.
 
+Plausibility
+------------
+A bone that is not registered to its cartilage (moved a few millimetres, another specimen's bone,
+a bone in other units or scaled) still gives a number for every face, mostly the clamp. So
+:func:`cartilage_thickness` judges its own result and issues a :class:`ThicknessWarning` (kept in
+:attr:`ThicknessReport.warnings`) when more than :data:`MAX_CLAMPED_HIGH_FRACTION` of the faces clamp
+at ``max_mm``, more than :data:`MAX_CLAMPED_LOW_FRACTION` at ``min_mm``, the median raw thickness
+exceeds :data:`PLAUSIBLE_MEDIAN_MM`, more than :data:`MAX_NORMALS_TOWARD_BONE_FRACTION` of the face
+normals point toward the bone (the bone pierces the cartilage; above one half it is an error; with
+``check_normals=False`` neither is judged) or, for ``method="ray"``, more than
+:data:`MAX_RAY_FALLBACK_FRACTION` of the rays miss the bone. The real Lenhart 2015 knee and the
+phantom specimens stay inside every limit (tests). A bone of about the right size that is off by
+a millimetre or two still gives a plausible map: thickness alone cannot tell.
+
 The two geometric engines are public because the contact code needs the same queries:
 :func:`closest_point_on_surface` and :func:`first_ray_hit`.
 """
 from __future__ import annotations
 
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
 import trimesh
 
-from pfdea.errors import InputError
+from pfdea.errors import InputError, PfdeaWarning
 from pfdea import _checks
 from pfdea.raycast import check_engine, closest_point_on_surface, first_ray_hit
 
 __all__ = [
     "ThicknessReport",
+    "ThicknessWarning",
     "cartilage_thickness",
     "closest_point_on_surface",
     "first_ray_hit",
     "DEFAULT_MIN_MM",
     "DEFAULT_MAX_MM",
+    "MAX_CLAMPED_HIGH_FRACTION",
+    "MAX_CLAMPED_LOW_FRACTION",
+    "PLAUSIBLE_MEDIAN_MM",
+    "MAX_NORMALS_TOWARD_BONE_FRACTION",
+    "MAX_RAY_FALLBACK_FRACTION",
 ]
 
 #: Default lower clamp (mm): thinner values are segmentation slivers that would blow up p = K d / h.
 DEFAULT_MIN_MM = 0.5
 #: Default upper clamp (mm): no patellofemoral cartilage is thicker; equals contact's max_depth_mm.
 DEFAULT_MAX_MM = 10.0
+#: Largest plausible share of faces clamped at ``max_mm``: more means the bone lies far from the
+#: cartilage (not registered to it). The Lenhart femur has 2.3 %, the phantom 0 %; a bone moved 5 mm
+#: off its cartilage clamps 25-50 % of the patellar faces, 10 mm 95 %.
+MAX_CLAMPED_HIGH_FRACTION = 0.20
+#: Largest plausible share of faces clamped at ``min_mm``: more means the bone lies on or in the
+#: cartilage. The Lenhart patella has 20 % at a 1 mm clamp (a thin rim), the phantom under 9 %.
+MAX_CLAMPED_LOW_FRACTION = 0.50
+#: Largest plausible median raw thickness (mm) of patellofemoral cartilage (human patellar cartilage
+#: averages 2-4 mm, thickest at the ridge at about 6-7 mm; the phantom's median is 4.0-4.8 mm).
+PLAUSIBLE_MEDIAN_MM = 6.0
+#: Largest plausible share of articular normals pointing toward the bone (the bone pierces the
+#: cartilage there); above 0.5 the surface is taken as inside out and refused. Lenhart femur 5 %.
+MAX_NORMALS_TOWARD_BONE_FRACTION = 0.15
+#: Largest plausible share of ``method="ray"`` faces whose ray misses the bone (Lenhart femur: 15 %,
+#: its subchondral patch is smaller than the cartilage).
+MAX_RAY_FALLBACK_FRACTION = 0.50
+
+
+class ThicknessWarning(PfdeaWarning):
+    """A thickness map that is implausible for cartilage on its bone (most likely the bone and the
+    cartilage are not registered: moved, another specimen's bone, other units or scaled)."""
 
 
 @dataclass(frozen=True)
@@ -68,6 +110,8 @@ class ThicknessReport:
         Share of faces whose normal points toward the bone (should be about 0).
     seconds : float
         Wall time of the computation.
+    warnings : tuple of str
+        The :class:`ThicknessWarning` messages issued for this result (empty when plausible).
     """
 
     thickness: np.ndarray = field(repr=False)
@@ -81,6 +125,7 @@ class ThicknessReport:
     ray_max_mm: float
     fraction_normals_toward_bone: float
     seconds: float
+    warnings: tuple = ()
 
     @property
     def n_clamped_low(self) -> int:
@@ -105,6 +150,7 @@ class ThicknessReport:
             "min_mm": float(t.min()), "max_mm": float(t.max()), "clamp_mm": [self.min_mm, self.max_mm],
             "n_clamped_low": self.n_clamped_low, "n_clamped_high": self.n_clamped_high, "n_fallback": self.n_fallback,
             "fraction_normals_toward_bone": self.fraction_normals_toward_bone, "seconds": self.seconds,
+            "warnings": list(self.warnings),
         }
 
 
@@ -119,6 +165,9 @@ def cartilage_thickness(
     ray_miss: str = "nearest",
     check_normals: bool = True,
     engine: str | None = None,
+    *,
+    check_plausible: bool = True,
+    name: str = "",
 ):
     """Per-face cartilage thickness (mm) from each articular face centre to the bone surface.
 
@@ -150,6 +199,12 @@ def cartilage_thickness(
     engine : {"embree", "exact"}, optional
         Ray engine of ``method="ray"`` (:func:`first_ray_hit`; default Embree when Open3D's
         raycasting imports, else the exact float64 marcher).
+    check_plausible : bool
+        Judge the result (module docstring, "Plausibility") and issue a :class:`ThicknessWarning`,
+        kept in the report's ``warnings``, when it is implausible for cartilage on its bone. Turn it
+        off only for layers that are not cartilage (the result is the same either way).
+    name : str
+        What the surfaces are (e.g. ``"specimen_1 patella"``), used in the warning text.
 
     Returns
     -------
@@ -164,6 +219,12 @@ def cartilage_thickness(
         Not meshes, empty, non-finite, unknown ``method``, a bad clamp, or (``check_normals``)
         articular normals pointing into the cartilage.
 
+    Warns
+    -----
+    ThicknessWarning
+        ``check_plausible`` and the result is implausible: many faces clamped, a median thickness
+        beyond :data:`PLAUSIBLE_MEDIAN_MM`, normals toward the bone, rays missing the bone.
+
     Examples
     --------
     >>> import trimesh
@@ -173,6 +234,16 @@ def cartilage_thickness(
     >>> h = cartilage_thickness(cartilage, bone, method="ray")
     >>> bool(abs(h.mean() - 2.5) < 0.05)
     True
+
+    A bone that is not registered to its cartilage (here 10 mm too small in radius) is flagged:
+
+    >>> import warnings
+    >>> small = trimesh.creation.icosphere(subdivisions=4, radius=10.0)
+    >>> with warnings.catch_warnings():
+    ...     warnings.simplefilter("ignore")
+    ...     h, report = cartilage_thickness(cartilage, small, return_report=True)
+    >>> print(report.warnings[0][:98])
+    cartilage_thickness: implausible thickness: 100% of the faces (5120 of 5120) clamp at max_mm=10 mm
     """
     t0 = time.perf_counter()
     articular = _checks.mesh(articular, "articular")
@@ -182,10 +253,10 @@ def cartilage_thickness(
     engine = check_engine(engine)
     if ray_miss not in ("nearest", "min"):
         raise InputError(f"ray_miss={ray_miss!r}: use 'nearest' or 'min'")
-    for name, value in (("min_mm", min_mm), ("max_mm", max_mm)):
+    for label, value in (("min_mm", min_mm), ("max_mm", max_mm)):
         if not isinstance(value, (int, float, np.integer, np.floating)) or isinstance(value, bool) \
                 or not np.isfinite(value) or value < 0:
-            raise InputError(f"{name}={value!r}: must be a finite number >= 0")
+            raise InputError(f"{label}={value!r}: must be a finite number >= 0")
     if not max_mm > min_mm:
         raise InputError(f"max_mm={max_mm!r} must be greater than min_mm={min_mm!r}")
     ray_max = 2.0 * float(max_mm) if ray_max_mm is None else float(ray_max_mm)
@@ -202,9 +273,15 @@ def cartilage_thickness(
     if check_normals and fraction_toward > 0.5:
         from pfdea.mesh import orientation_advice
 
+        median = float(np.median(d_near))
+        far = ""
+        if median > max_mm:  # the bone is not where cartilage could sit on it: orientation is the lesser suspect
+            far = (f" -- but first check the registration: the bone lies {median:.3g} mm (median) from the articular "
+                   f"surface, beyond max_mm={max_mm:g} mm, so it is probably not registered to this cartilage (moved, "
+                   f"another specimen's bone, or other units)")
         raise InputError(
             f"articular: {100 * fraction_toward:.0f}% of the articular face normals point toward the bone "
-            f"(into the cartilage); {orientation_advice(articular, 'articular', 'bone')}"
+            f"(into the cartilage); {orientation_advice(articular, 'articular', 'bone')}{far}"
         )
 
     fallback = np.zeros(0, dtype=np.int64)
@@ -218,6 +295,13 @@ def cartilage_thickness(
         raw = np.where(miss, d_near if ray_miss == "nearest" else float(min_mm), t_hit)
 
     thickness = np.clip(raw, min_mm, max_mm)
+    clamped_low, clamped_high = np.flatnonzero(raw < min_mm), np.flatnonzero(raw > max_mm)
+    messages = ()
+    if check_plausible:
+        messages = _plausibility(name, method, raw, min_mm, max_mm, len(clamped_low), len(clamped_high),
+                                 len(fallback), fraction_toward if check_normals else 0.0)
+        for message in messages:
+            warnings.warn(message, ThicknessWarning, stacklevel=2)
     if not return_report:
         return thickness
     report = ThicknessReport(
@@ -226,11 +310,40 @@ def cartilage_thickness(
         method=method,
         min_mm=float(min_mm),
         max_mm=float(max_mm),
-        clamped_low=np.flatnonzero(raw < min_mm),
-        clamped_high=np.flatnonzero(raw > max_mm),
+        clamped_low=clamped_low,
+        clamped_high=clamped_high,
         ray_fallback=fallback,
         ray_max_mm=ray_max if method == "ray" else float("nan"),
         fraction_normals_toward_bone=fraction_toward,
         seconds=time.perf_counter() - t0,
+        warnings=messages,
     )
     return thickness, report
+
+
+def _plausibility(name, method, raw, min_mm, max_mm, n_low, n_high, n_fallback, fraction_toward) -> tuple:
+    """The one warning message (or none) on an implausible thickness map, all its reasons together."""
+    n = len(raw)
+    reasons = []
+    if n_high > MAX_CLAMPED_HIGH_FRACTION * n:
+        reasons.append(f"{100 * n_high / n:.0f}% of the faces ({n_high} of {n}) clamp at max_mm={max_mm:g} mm "
+                       f"(more than {100 * MAX_CLAMPED_HIGH_FRACTION:.0f}% is implausible)")
+    if n_low > MAX_CLAMPED_LOW_FRACTION * n:
+        reasons.append(f"{100 * n_low / n:.0f}% of the faces ({n_low} of {n}) clamp at min_mm={min_mm:g} mm "
+                       f"(more than {100 * MAX_CLAMPED_LOW_FRACTION:.0f}% is implausible)")
+    median = float(np.median(raw))
+    if median > PLAUSIBLE_MEDIAN_MM:
+        reasons.append(f"the median thickness before clamping is {median:.1f} mm (patellofemoral cartilage "
+                       f"is rarely over {PLAUSIBLE_MEDIAN_MM:g} mm thick)")
+    if fraction_toward > MAX_NORMALS_TOWARD_BONE_FRACTION:
+        reasons.append(f"{100 * fraction_toward:.0f}% of the articular normals point toward the bone (the bone "
+                       f"pierces the cartilage there)")
+    if method == "ray" and n_fallback > MAX_RAY_FALLBACK_FRACTION * n:
+        reasons.append(f"{100 * n_fallback / n:.0f}% of the rays ({n_fallback} of {n}) miss the bone")
+    if not reasons:
+        return ()
+    where = f"cartilage_thickness({name})" if name else "cartilage_thickness"
+    return (f"{where}: implausible thickness: {'; '.join(reasons)}. The bone and the cartilage look "
+            f"unregistered (moved apart, another specimen's bone, other units or a scaled bone): check that "
+            f"they come from the same segmentation, in the same frame and units; contact forces computed "
+            f"with this thickness are wrong",)

@@ -178,6 +178,31 @@ def test_block_frame_bad_input():
         frames.block_frame(fx, fy, fz[:2])
 
 
+def test_block_fit_diagnostics_of_good_cubes_and_options():
+    """Digitised 10 mm cubes (0.02 mm noise, 8-50 points a face) give no FrameWarning; block_fit and
+    block_frame give the same frame; the residual and the outliers are in the BlockFit. (With 3-5
+    random points a face the planes can tilt by degrees: the squareness check then warns, rightly.)"""
+    import warnings
+
+    rng = np.random.default_rng(11)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", frames.FrameWarning)
+        for n in (8, 50):
+            for _ in range(20):
+                faces = cube_faces(rng, random_rigid(rng), n_per_face=n)
+                fit = frames.block_fit(*faces)
+                np.testing.assert_array_equal(fit.transform, frames.block_frame(*faces))
+                np.testing.assert_array_equal(fit.rms_mm, frames.block_frame(*faces, return_rms=True)[1])
+                assert fit.plausible and fit.n_outliers == (0, 0, 0) and fit.n_points.tolist() == [n] * 3
+                assert fit.max_cos < frames.MAX_FACE_COS and fit.spread_mm.min() > 2.0
+    with pytest.raises(InputError, match="return_rms or return_fit, not both"):
+        frames.block_frame(*faces, return_rms=True, return_fit=True)
+    with pytest.raises(InputError, match="block_size_mm"):
+        frames.block_fit(*faces, block_size_mm=-1.0)
+    tiny = [f / 1000 for f in faces]
+    assert frames.is_rigid(frames.block_frame(*tiny, block_size_mm=None))   # None: the size is not checked
+
+
 @pytest.mark.parametrize("kwargs, message", [
     ({"T_world_block": np.diag([2.0, 1, 1, 1])}, "T_world_block: rotation part is not orthonormal"),
     ({"noise_mm": -0.1}, "noise_mm"),

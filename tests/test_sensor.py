@@ -52,7 +52,9 @@ def _write(tmp_path, text, name="film.csv"):
 def test_hand_written_file(tmp_path):
     p = _write(tmp_path, HAND_WRITTEN)
     before = p.read_bytes()
-    f = read_iscan(p)
+    with pytest.warns(SensorWarning, match=r"1 sensels at or above the saturation pressure 1.5 MPa .*Frame 2: 1"):
+        f = read_iscan(p)
+    assert f.n_saturated.tolist() == [0, 1] and len(f.warnings) == 1  # Frame 2 row 3 reads 1500 kPa = saturation
     assert p.read_bytes() == before  # never modified
     assert f.pressure.shape == (2, 3, 4)
     np.testing.assert_allclose(f.pressure[0, 1], [0, 0.2505, 0.300, 0])
@@ -81,19 +83,20 @@ def test_round_trip(tmp_path):
     pressure = rng.uniform(0, 3, (3, 5, 6)) * (rng.uniform(size=(3, 5, 6)) > 0.4)
     for units in ("MPa", "kPa", "psi"):
         p = tmp_path / f"rt_{units}.csv"
-        write_iscan(p, pressure, spacing_mm=(1.27, 1.5), units=units, saturation_mpa=2.5,
-                    header={"sensor_type": "5051", "NOTES": "synthetic"})
+        write_iscan(p, pressure, spacing_mm=(1.27, 1.5), units=units, saturation_mpa=3.5,
+                    header={"sensor_type": "custom", "NOTES": "synthetic"})
         f = read_iscan(p)
         tol = 1e-6 * (1.0 if units == "MPa" else 7e-3 if units == "psi" else 1e-3) * 1.01
         np.testing.assert_allclose(f.pressure, pressure, atol=tol, rtol=0)
         assert f.spacing_mm == pytest.approx((1.27, 1.5))
         assert f.sensel_area_mm2 == pytest.approx(1.27 * 1.5)
-        assert f.saturation_mpa == pytest.approx(2.5, rel=1e-6)
-        assert f.header["SENSOR_TYPE"] == "5051" and f.header["NOTES"] == "synthetic"
+        assert f.saturation_mpa == pytest.approx(3.5, rel=1e-6)
+        assert f.header["SENSOR_TYPE"] == "custom" and f.header["NOTES"] == "synthetic"
+        assert f.warnings == () and not f.n_saturated.any()
         # deterministic text: the same call writes the same bytes
         q = tmp_path / "again.csv"
-        write_iscan(q, pressure, spacing_mm=(1.27, 1.5), units=units, saturation_mpa=2.5,
-                    header={"sensor_type": "5051", "NOTES": "synthetic"})
+        write_iscan(q, pressure, spacing_mm=(1.27, 1.5), units=units, saturation_mpa=3.5,
+                    header={"sensor_type": "custom", "NOTES": "synthetic"})
         assert q.read_bytes() == p.read_bytes()
     assert b"\r" not in p.read_bytes()
 
@@ -226,10 +229,12 @@ def test_facet_metrics_rejects_bad_arguments(tmp_path, kwargs, message):
 # ------------------------------------------------------------------ genuine I-Scan exports
 def genuine_export(frames, *, sensor="5051", row_spacing="0.1270 cm", col_spacing="0.1270 cm",
                    sensel_area="0.016129 cm2", units="MPa", mirror=(0, 0), eol="\r\n", trailing_comma=False,
-                   cell=lambda v: f"{v:g}"):
+                   cell=lambda v: f"{v:g}", saturation="2.5"):
     """The text of an I-Scan ASCII movie, every header field of a real export, in its order.
 
-    ``frames``: list of (rows, cols) arrays of values in ``units``; NaN cells are written ``B``.
+    ``frames``: list of (rows, cols) arrays of values in ``units``; NaN cells are written ``B``;
+    ``saturation``: SATURATION_PRESSURE, in ``units`` (keep it above the values: a film cannot read
+    beyond it, and pfdea warns when a file says otherwise).
     """
     rows, cols = np.shape(frames[0])
     head = [
@@ -237,7 +242,7 @@ def genuine_export(frames, *, sensor="5051", row_spacing="0.1270 cm", col_spacin
         r"FILENAME C:\Tekscan\I-Scan\Movies\knee 3\45_neutral.fsx", f"SENSOR_TYPE {sensor}",
         f"ROWS {rows}", f"COLS {cols}", f"ROW_SPACING {row_spacing}", f"COL_SPACING {col_spacing}",
         f"SENSEL_AREA {sensel_area}", "NOISE_THRESHOLD 3", "SECONDS_PER_FRAME 0.01", "MICRO_SECOND 10000",
-        "TIME Wed Mar 15 10:42:17 2017", "SCALE_FACTOR 1", "EXPONENT 1", "SATURATION_PRESSURE 2.5",
+        "TIME Wed Mar 15 10:42:17 2017", "SCALE_FACTOR 1", "EXPONENT 1", f"SATURATION_PRESSURE {saturation}",
         "CALIBRATION_POINT_1 444.82 N 41093 raw, 212 sensels", "CALIBRATION_POINT_2 889.64 N 80514 raw, 250 sensels",
         "CALIBRATION_MODE_1 Power law", "CALIBRATION_MODE_2 Power law", "CALIBRATION_INFO Two point",
         "SENSITIVITY Default", "START_FRAME 1", f"END_FRAME {len(frames)}", f"UNITS {units}",
@@ -262,16 +267,16 @@ def bordered(rows, cols, seed, border=1):
     return p
 
 
-@pytest.mark.parametrize("rows, cols, spacing, spacing_mm", [
-    (44, 44, "0.1270 cm", 1.27),     # K-Scan 5051 (the seed's film)
-    (26, 52, "0.1270 cm", 1.27),     # a rectangular sensor
-    (44, 44, "0.2540 cm", 2.54),     # 2.54 mm pitch
-    (11, 11, "0.0500 in", 1.27),     # spacing in inches
+@pytest.mark.parametrize("rows, cols, spacing, spacing_mm, sensor", [
+    (44, 44, "0.1270 cm", 1.27, "5051"),        # K-Scan 5051 (the seed's film)
+    (26, 52, "0.1270 cm", 1.27, "rectangular"),  # a rectangular sensor
+    (44, 44, "0.2540 cm", 2.54, "coarse"),       # 2.54 mm pitch
+    (11, 11, "0.0500 in", 1.27, "5051"),        # spacing in inches
 ])
-def test_genuine_export_sizes_blank_borders_two_frames_crlf(tmp_path, rows, cols, spacing, spacing_mm):
+def test_genuine_export_sizes_blank_borders_two_frames_crlf(tmp_path, rows, cols, spacing, spacing_mm, sensor):
     f1, f2 = bordered(rows, cols, 1), bordered(rows, cols, 2)
     p = tmp_path / "film.csv"
-    p.write_bytes(genuine_export([f1, f2], row_spacing=spacing, col_spacing=spacing,
+    p.write_bytes(genuine_export([f1, f2], row_spacing=spacing, col_spacing=spacing, sensor=sensor,
                                  sensel_area=f"{spacing_mm ** 2 / 100:.6f} cm2").encode("cp1252"))
     assert b"\r\n" in p.read_bytes() and b"Frame 2,\r\n" in p.read_bytes()
     f = read_iscan(p)
@@ -306,7 +311,8 @@ HAND_GENUINE = genuine_export(
                [np.nan, 0.0, 0.0, 0.0, np.nan],
                [np.nan, 0.0, 1000.0, 0.0, np.nan],
                [np.nan, 0.0, 0.0, 0.0, np.nan]])],
-    units="kPa", row_spacing="1.0 mm", col_spacing="1.0 mm", sensel_area="1.0 mm2", trailing_comma=True)
+    units="kPa", row_spacing="1.0 mm", col_spacing="1.0 mm", sensel_area="1.0 mm2", trailing_comma=True,
+    sensor="custom 1 mm", saturation="2500")
 
 
 def test_genuine_hand_values_units_and_facet_metrics_ignore_blanks(tmp_path):
@@ -315,7 +321,7 @@ def test_genuine_hand_values_units_and_facet_metrics_ignore_blanks(tmp_path):
     assert b"Frame 1,\r\nB,B,B,B,B,\r\n" in p.read_bytes()
     f = read_iscan(p)
     np.testing.assert_allclose(f.pressure[0, 2, 1:4], [0.2, 0.4, 0.25])  # kPa -> MPa
-    assert f.saturation_mpa == pytest.approx(2.5e-3)  # SATURATION_PRESSURE is in UNITS (kPa)
+    assert f.saturation_mpa == pytest.approx(2.5)  # SATURATION_PRESSURE is in UNITS (kPa)
     assert f.blank[0, 0].all() and f.blank[0, :, 0].all() and not f.blank[0, 1:, 1:4].any()
     # a right knee, medial fraction 0.5: loaded box = columns 1..3 (x = 1..4 mm), line at x = 2.5:
     # medial = column 1 (x 1.5) -> 0.2; lateral = columns 2, 3 -> 0.15, 0.4, 0.05, 0.25. Blanks count nowhere.
@@ -351,15 +357,17 @@ def test_genuine_hand_values_units_and_facet_metrics_ignore_blanks(tmp_path):
 def test_pressure_units_convert_to_mpa(tmp_path, units, factor):
     values = np.array([[0.0, 12.5], [100.0, 3.0]])
     p = tmp_path / "u.csv"
-    p.write_text(genuine_export([values], units=units))
-    np.testing.assert_allclose(read_iscan(p).pressure[0], values * factor, rtol=1e-12)
+    p.write_text(genuine_export([values], units=units, saturation="1000"))
+    f = read_iscan(p)
+    np.testing.assert_allclose(f.pressure[0], values * factor, rtol=1e-12)
+    assert f.saturation_mpa == pytest.approx(1000 * factor)
 
 
 def test_mirrored_exports_refused_or_honoured(tmp_path):
     m = np.array([[1.0, 2.0, 3.0], [4.0, 5.0, np.nan]])
     for mirror, flip in (((0, 1), lambda a: a[:, ::-1]), ((1, 0), lambda a: a[::-1]), ((1, 1), lambda a: a[::-1, ::-1])):
         p = tmp_path / f"m{mirror[0]}{mirror[1]}.csv"
-        p.write_text(genuine_export([m], mirror=mirror))
+        p.write_text(genuine_export([m], mirror=mirror, saturation="10"))
         with pytest.raises(InputError, match=r"m\d\d\.csv: MIRROR_.* = 1: the map was mirrored in I-Scan.*mirror='undo'"):
             read_iscan(p)
         with pytest.raises(InputError, match="MIRROR_"):
@@ -391,7 +399,7 @@ def test_genuine_variants_single_frame_end_marker_and_colon_fields(tmp_path):
 def test_frames_selection_and_streaming(tmp_path):
     movie = [np.full((3, 3), float(k)) for k in range(5)]
     p = tmp_path / "movie.csv"
-    p.write_text(genuine_export(movie))
+    p.write_text(genuine_export(movie, saturation="5"))
     sub = read_iscan(p, frames=[2, 4])
     assert sub.frame_numbers.tolist() == [2, 4] and sub.pressure[:, 0, 0].tolist() == [1.0, 3.0]
     assert any("subset" in n for n in sub.notes)
@@ -402,7 +410,7 @@ def test_frames_selection_and_streaming(tmp_path):
         read_iscan(p, frames="all")
     # a truncated movie is caught, also when streaming (after the last frame)
     q = tmp_path / "cut.csv"
-    q.write_text(genuine_export(movie).replace("END_FRAME 5", "END_FRAME 6"))
+    q.write_text(genuine_export(movie, saturation="5").replace("END_FRAME 5", "END_FRAME 6"))
     with pytest.raises(InputError, match="announce 6 frames, the file holds 5"):
         read_iscan(q)
     with pytest.raises(InputError, match="announce 6 frames"):
@@ -414,7 +422,7 @@ def test_writer_writes_the_genuine_layout_and_reads_back_exactly(tmp_path):
     pressure = np.round(rng.uniform(0, 3, (2, 6, 7)), 6)
     pressure[:, 0, :] = np.nan
     p = tmp_path / "w.csv"
-    write_iscan(p, pressure, saturation_mpa=2.5, header={"SENSOR_TYPE": "5051", "NOISE_THRESHOLD": 3, "TRIAL": 2},
+    write_iscan(p, pressure, saturation_mpa=3.5, header={"SENSOR_TYPE": "5051", "NOISE_THRESHOLD": 3, "TRIAL": 2},
                 newline="\r\n")
     lines = p.read_bytes().decode().split("\r\n")
     order = [ln.split()[0] for ln in lines[:lines.index("ASCII_DATA @@")]]
@@ -437,11 +445,13 @@ OLD_PFDEA_LAYOUT = ("ROWS 2\nCOLS 3\nROW_SPACING 1.27 mm\nCOL_SPACING 1.27 mm\nS
 def test_old_pfdea_films_read_to_the_same_numbers_as_the_new_layout(tmp_path):
     old = tmp_path / "old.csv"
     old.write_text(OLD_PFDEA_LAYOUT)
-    a = read_iscan(old)
+    with pytest.warns(SensorWarning, match="1 sensels at or above the saturation pressure 1.6 MPa"):
+        a = read_iscan(old)          # its 1.6 MPa sensel is at the film's saturation
     new = tmp_path / "new.csv"
     write_iscan(new, a.pressure, saturation_mpa=a.saturation_mpa, header={"SENSOR_TYPE": "5051", "SYNTHETIC": "true"})
     assert "ASCII_DATA @@" in new.read_text() and "Frame 1," in new.read_text()
-    b = read_iscan(new)
+    with pytest.warns(SensorWarning, match="saturation"):
+        b = read_iscan(new)
     np.testing.assert_array_equal(a.pressure, b.pressure)
     np.testing.assert_array_equal(a.pressure[0], [[0, 0.031373, 0], [0.25, 1.6, 0.043922]])
     assert (a.spacing_mm, a.sensel_area_mm2, a.saturation_mpa) == (b.spacing_mm, b.sensel_area_mm2, b.saturation_mpa)

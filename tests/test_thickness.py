@@ -1,4 +1,6 @@
 """pfdea.thickness: analytic layers, exactness against trimesh, clamping, fallbacks, real anatomy."""
+import warnings
+
 import numpy as np
 import pytest
 import trimesh
@@ -10,6 +12,7 @@ from pfdea.paths import knee_geometry_dir
 from pfdea.thickness import (
     DEFAULT_MAX_MM,
     DEFAULT_MIN_MM,
+    ThicknessWarning,
     cartilage_thickness,
     closest_point_on_surface,
     first_ray_hit,
@@ -105,27 +108,41 @@ def test_clamping_is_reported():
     bone = grid_sheet(size=40.0, n=5, z=0.0)
     thin = grid_sheet(size=10.0, n=6, z=0.2)
     thick = grid_sheet(size=10.0, n=6, z=15.0)
-    h, rep = cartilage_thickness(thin, bone, method="ray", return_report=True)
+    # every face clamped is implausible for cartilage on its bone: warned, and kept in the report
+    with pytest.warns(ThicknessWarning, match=r"100% of the faces \(50 of 50\) clamp at min_mm=0.5 mm"):
+        h, rep = cartilage_thickness(thin, bone, method="ray", return_report=True)
     assert (h == DEFAULT_MIN_MM).all() and rep.n_clamped_low == len(thin.faces) and rep.n_clamped_high == 0
     np.testing.assert_allclose(rep.raw_mm, 0.2, atol=1e-12)
-    h, rep = cartilage_thickness(thick, bone, method="nearest", return_report=True)
+    assert len(rep.warnings) == 1 and rep.summary()["warnings"] == list(rep.warnings)
+    with pytest.warns(ThicknessWarning, match=r"100% of the faces \(50 of 50\) clamp at max_mm=10 mm"):
+        h, rep = cartilage_thickness(thick, bone, method="nearest", return_report=True)
     assert (h == DEFAULT_MAX_MM).all() and rep.n_clamped_high == len(thick.faces)
     assert np.array_equal(rep.clamped_high, np.arange(len(thick.faces)))
-    h = cartilage_thickness(thick, bone, min_mm=1.0, max_mm=20.0)
+    with pytest.warns(ThicknessWarning, match="median thickness before clamping is 15.0 mm"):
+        h = cartilage_thickness(thick, bone, min_mm=1.0, max_mm=20.0)
     np.testing.assert_allclose(h, 15.0, atol=1e-12)
+    # the judgement never changes the numbers, and can be switched off for layers that are not cartilage
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        quiet, rep = cartilage_thickness(thick, bone, min_mm=1.0, max_mm=20.0, check_plausible=False,
+                                         return_report=True)
+    np.testing.assert_array_equal(quiet, h)
+    assert rep.warnings == ()
 
 
 def test_ray_miss_falls_back_and_is_reported():
     bone = grid_sheet(size=10.0, n=11, z=0.0)  # a bone patch smaller than the cartilage
     cartilage = grid_sheet(size=20.0, n=21, z=2.0)
-    h, rep = cartilage_thickness(cartilage, bone, method="ray", return_report=True)
+    with pytest.warns(ThicknessWarning, match=r"75% of the rays \(600 of 800\) miss the bone"):
+        h, rep = cartilage_thickness(cartilage, bone, method="ray", return_report=True)
     c = cartilage.triangles_center
     outside = (np.abs(c[:, 0]) > 5.0) | (np.abs(c[:, 1]) > 5.0)
     assert np.array_equal(np.sort(rep.ray_fallback), np.flatnonzero(outside))
     _, d_near, _ = closest_point_on_surface(bone, c[outside])
     np.testing.assert_allclose(h[outside], np.clip(d_near, DEFAULT_MIN_MM, DEFAULT_MAX_MM))
     np.testing.assert_allclose(h[~outside], 2.0, atol=1e-12)
-    h_min = cartilage_thickness(cartilage, bone, method="ray", ray_miss="min")
+    with pytest.warns(ThicknessWarning, match="miss the bone"):
+        h_min = cartilage_thickness(cartilage, bone, method="ray", ray_miss="min")
     np.testing.assert_allclose(h_min[outside], DEFAULT_MIN_MM)
 
 
