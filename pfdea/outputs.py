@@ -14,7 +14,8 @@ A file is pfdea's when
 1. a written-files record (``.pfdea-written.json``, :func:`record_written`) in its folder or one
    above it lists it with its current SHA-256 (pfdea wrote it and nobody changed it since), or
 2. it is a table with its provenance JSON beside it (``name.csv`` + ``name.json`` whose
-   ``"table"`` names the CSV and whose ``"table_sha256"``, when recorded, is the CSV's), or that
+   ``"table"`` names the CSV and whose ``"table_sha256"``, when recorded, is the CSV's, or the
+   ``"previous_table_sha256"`` of the table it replaced: a run killed between the two renames), or that
    provenance JSON itself, or a batch's ``_provenance.json`` (docs/architecture.md, "Outputs").
    (A batch's Parquet partitions are recognised by their own metadata, in :mod:`pfdea.batch`.)
 
@@ -196,7 +197,9 @@ def _provenance_pair(path: Path) -> bool:
             if not (isinstance(record, dict) and record.get("table") == path.name and "pfdea_version" in record):
                 return False
             sha = record.get("table_sha256")
-            return sha is None or sha == _file_sha256(path)
+            if sha is None:                      # written by a pfdea that did not record it
+                return True
+            return _file_sha256(path) in (sha, record.get("previous_table_sha256"))
         if path.suffix == ".json":
             record = json.loads(path.read_text())
             return isinstance(record, dict) and (("pfdea_version" in record and "table" in record)

@@ -108,9 +108,14 @@ def save_table(
         "rows": int(len(df)),
         "columns": [str(c) for c in df.columns],
     }
-    # the pair is written together (temporary names, then renames); neither replaces a file pfdea did not write
-    replace_together({csv_path: table,
-                      out_dir / f"{name}.json": json.dumps(record, indent=2, sort_keys=True, default=str) + "\n"})
+    if csv_path.is_file():
+        # a run killed between the two renames below leaves this JSON beside the old table: naming the
+        # old table's digest keeps that table pfdea's (pfdea.outputs.is_ours), while read_table refuses the pair
+        record["previous_table_sha256"] = file_sha256(csv_path)
+    # the pair is written together (temporary names, then renames, provenance first); neither replaces a
+    # file pfdea did not write
+    replace_together({out_dir / f"{name}.json": json.dumps(record, indent=2, sort_keys=True, default=str) + "\n",
+                      csv_path: table})
     return csv_path
 
 
