@@ -16,7 +16,7 @@ _SUBMODULES = (
     # the toolkit (flat)
     "arithmetic", "contact", "datasets", "errors", "facets", "frames", "layout", "mesh", "model", "paths", "provenance",
     "outputs", "raycast", "registration", "sensor", "stats", "testing", "thickness", "opensim", "equilibrium",
-    "lesions",
+    "lesions", "imaging",
     # families: the study, the synthetic data, figures and reports, benchmarks; the command line
     "aims", "synth", "viz", "bench", "cli",
 )

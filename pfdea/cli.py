@@ -1,4 +1,5 @@
-"""Command line: ``pfdea run``, ``pfdea report``, ``pfdea phantom``, ``pfdea bench``, ``pfdea batch``."""
+"""Command line: ``pfdea run``, ``pfdea report``, ``pfdea phantom``, ``pfdea import-labels``, ``pfdea bench``,
+``pfdea batch``."""
 from __future__ import annotations
 
 import argparse
@@ -46,6 +47,40 @@ def _cmd_phantom(args) -> int:
         print(f"pfdea phantom: {err}", file=sys.stderr)
         return 2
     print(f"wrote synthetic phantom data to {target}")
+    return 0
+
+
+def _parse_labels(text: str) -> dict:
+    """``"femur=5,patella=7"`` -> ``{"femur": 5, "patella": 7}`` (InputError naming the bad pair)."""
+    from pfdea.errors import InputError
+
+    labels = {}
+    for pair in (p.strip() for p in text.split(",") if p.strip()):
+        name, sep, value = pair.partition("=")
+        if not sep or not name.strip() or not value.strip().isdigit():
+            raise InputError(f"--labels: {pair!r} must be NAME=INTEGER (e.g. femur=5,patella=7)")
+        labels[name.strip()] = int(value)
+    if not labels:
+        raise InputError("--labels: no NAME=INTEGER pairs given")
+    return labels
+
+
+def _cmd_import_labels(args) -> int:
+    from pfdea.errors import InputError
+    from pfdea.imaging import import_labels
+
+    try:
+        out = import_labels(args.seg, _parse_labels(args.labels), args.side, args.out, edge_mm=args.edge_mm,
+                            smooth=args.smooth, side_check=args.side_check)
+    except InputError as err:
+        print(f"pfdea import-labels: {err}", file=sys.stderr)
+        return 2
+    import json
+
+    info = json.loads((out / "specimen.json").read_text())
+    print(f"wrote specimen {out} (LPS mm, landmarks automatic)")
+    for message in info.get("warnings", []):
+        print(f"  warning: {message}")
     return 0
 
 
@@ -125,6 +160,19 @@ def build_parser() -> argparse.ArgumentParser:
                    help="with --cohort: number of subjects (default the 11 of Table D.1; past 11, synthetic "
                         "subjects p0012, p0013, ... each deterministic per id)")
     p.set_defaults(func=_cmd_phantom)
+
+    p = sub.add_parser("import-labels", help="import an MRI/CT segmentation label map (NRRD, NIfTI, MetaImage) as "
+                                             "a specimen folder of the data layout")
+    p.add_argument("seg", help="the label map (.nrrd/.nhdr, .nii/.nii.gz, .mha/.mhd)")
+    p.add_argument("--labels", required=True,
+                   help="label values, e.g. femur=5,femoral_cartilage=1,patella=7,patellar_cartilage=4[,tibia=6,fibula=8]")
+    p.add_argument("--side", required=True, choices=("R", "L"), help="knee side (checked against the anatomy)")
+    p.add_argument("--out", required=True, help="the specimen folder to write")
+    p.add_argument("--edge-mm", type=float, default=1.0, help="cartilage remeshing edge (mm, default 1.0)")
+    p.add_argument("--smooth", type=int, default=20, help="Taubin smoothing iterations (default 20)")
+    p.add_argument("--side-check", choices=("raise", "warn", "off"), default="raise",
+                   help="what a side that contradicts the anatomy does (default raise)")
+    p.set_defaults(func=_cmd_import_labels)
 
     p = sub.add_parser("batch", help="Aim 3 DEA of every (subject, trial) of a cohort on Dask into a resumable "
                                      "Parquet dataset (exit status 1 when a task failed)")

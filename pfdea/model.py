@@ -138,8 +138,15 @@ class JointModel:
         # the articular surface faces the femur: posterior of the patella = from bone to cartilage
         posterior = meshes["patella_cartilage"].center_mass - meshes["patella_bone"].center_mass
         posterior /= np.linalg.norm(posterior)
-        p_art, p_sub = split_patellar_cartilage(meshes["patella_cartilage"], posterior)
-        f_art, f_sub = split_femoral_cartilage(meshes["femur_cartilage"])
+        if (info or {}).get("cartilage_split") == "bone":
+            # imported from a label map (pfdea.imaging.import_labels): the side that touches the bone
+            from pfdea.imaging import split_by_bone
+
+            p_art, p_sub = split_by_bone(meshes["patella_cartilage"], meshes["patella_bone"])
+            f_art, f_sub = split_by_bone(meshes["femur_cartilage"], meshes["femur_bone"])
+        else:
+            p_art, p_sub = split_patellar_cartilage(meshes["patella_cartilage"], posterior)
+            f_art, f_sub = split_femoral_cartilage(meshes["femur_cartilage"])
         p_t, p_rep = cartilage_thickness(p_art, meshes["patella_bone"], method=thickness_method, return_report=True,
                                          name=f"{name} patella".strip())
         f_t, f_rep = cartilage_thickness(f_art, meshes["femur_bone"], method=thickness_method, return_report=True,

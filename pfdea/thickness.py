@@ -71,8 +71,9 @@ MAX_CLAMPED_LOW_FRACTION = 0.50
 #: Largest plausible median raw thickness (mm) of patellofemoral cartilage (human patellar cartilage
 #: averages 2-4 mm, thickest at the ridge at about 6-7 mm; the phantom's median is 4.0-4.8 mm).
 PLAUSIBLE_MEDIAN_MM = 6.0
-#: Largest plausible share of articular normals pointing toward the bone (the bone pierces the
-#: cartilage there); above 0.5 the surface is taken as inside out and refused. Lenhart femur 5 %.
+#: Largest plausible share of articular normals pointing clearly toward the bone (more than 60 deg
+#: past sideways: the bone pierces the cartilage there); above 0.5 of all normals pointing toward
+#: it at all, the surface is taken as inside out and refused.
 MAX_NORMALS_TOWARD_BONE_FRACTION = 0.15
 #: Largest plausible share of ``method="ray"`` faces whose ray misses the bone (Lenhart femur: 15 %,
 #: its subchondral patch is smaller than the cartilage).
@@ -270,6 +271,10 @@ def cartilage_thickness(
     away = np.einsum("ij,ij->i", normals, centres - closest)
     measurable = d_near > 1e-9 * max(1.0, float(bone.scale))
     fraction_toward = float((away[measurable] < 0).mean()) if measurable.any() else 0.0
+    # for plausibility, only normals clearly toward the bone (more than 60 deg past sideways): the rim
+    # faces of a thin sheet (a segmentation's cartilage edge) point sideways, either way by a little
+    cos_toward = away[measurable] / d_near[measurable]
+    fraction_clearly_toward = float((cos_toward < -0.5).mean()) if measurable.any() else 0.0
     if check_normals and fraction_toward > 0.5:
         from pfdea.mesh import orientation_advice
 
@@ -299,7 +304,7 @@ def cartilage_thickness(
     messages = ()
     if check_plausible:
         messages = _plausibility(name, method, raw, min_mm, max_mm, len(clamped_low), len(clamped_high),
-                                 len(fallback), fraction_toward if check_normals else 0.0)
+                                 len(fallback), fraction_clearly_toward if check_normals else 0.0)
         for message in messages:
             warnings.warn(message, ThicknessWarning, stacklevel=2)
     if not return_report:
@@ -336,8 +341,8 @@ def _plausibility(name, method, raw, min_mm, max_mm, n_low, n_high, n_fallback, 
         reasons.append(f"the median thickness before clamping is {median:.1f} mm (patellofemoral cartilage "
                        f"is rarely over {PLAUSIBLE_MEDIAN_MM:g} mm thick)")
     if fraction_toward > MAX_NORMALS_TOWARD_BONE_FRACTION:
-        reasons.append(f"{100 * fraction_toward:.0f}% of the articular normals point toward the bone (the bone "
-                       f"pierces the cartilage there)")
+        reasons.append(f"{100 * fraction_toward:.0f}% of the articular normals point toward the bone (more than "
+                       f"60 deg past sideways; the bone pierces the cartilage there)")
     if method == "ray" and n_fallback > MAX_RAY_FALLBACK_FRACTION * n:
         reasons.append(f"{100 * n_fallback / n:.0f}% of the rays ({n_fallback} of {n}) miss the bone")
     if not reasons:
