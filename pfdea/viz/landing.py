@@ -98,15 +98,17 @@ def thumbnail(png: bytes, width: int = 480) -> bytes:
 __all__ = ["Headline", "BADGES", "KEY_FIGURES", "headlines", "provenance", "write_index", "key_figure_keyword"]
 
 #: Badge of each notebook (by number); every other notebook is "synthetic".
-BADGES = {"00": "dissertation tables", "06": "real knee"}
+BADGES = {"00": "dissertation tables", "06": "real knee", "08": "real MRI segmentation"}
 _BADGE_TEXT = {"synthetic": "inputs are synthetic phantoms made by pfdea, not measurements",
                "real knee": "a real knee: the Lenhart 2015 model and JAM's published simulations",
-               "dissertation tables": "the dissertation's own published tables, recomputed"}
-_BADGE_COLOUR = {"synthetic": "#8a5a00", "real knee": "#1b6e20", "dissertation tables": "#29518a"}
+               "dissertation tables": "the dissertation's own published tables, recomputed",
+               "real MRI segmentation": "a real DESS label map of a right knee (pymskt), at the MRI pose: no motion"}
+_BADGE_COLOUR = {"synthetic": "#8a5a00", "real knee": "#1b6e20", "dissertation tables": "#29518a",
+                 "real MRI segmentation": "#1b6e20"}
 
 #: A word of the code cell that draws each notebook's key figure (first image of the notebook otherwise).
 KEY_FIGURES = {"01": "plot_pressure_maps", "02": "thickness", "03": "plot_map", "04": "plot_stress_grid",
-               "05": "plot_bands", "06": "comparison_figure"}
+               "05": "plot_bands", "06": "comparison_figure", "08": "thickness_maps_figure"}
 
 _STORY = {
     "00": "Every number the dissertation prints, recomputed from its own tables.",
@@ -118,6 +120,7 @@ _STORY = {
     "06": "pfdea on a real knee: the Lenhart 2015 model against JAM's own contact outputs.",
     "07": "Beyond the dissertation: the patella seated in equilibrium under the rig loads instead of placed "
           "by the measured pose; what that does to the kinematic-error band and to the agreement with film.",
+    "08": "Your own knee from MRI: a real DESS label map to closed surfaces, thickness, facets and contact.",
 }
 
 
@@ -314,7 +317,22 @@ def _h07(p):
     return out
 
 
-_HEADLINES = {"00": _h00, "01": _h01, "02": _h02, "03": _h03, "04": _h04, "05": _h05, "06": _h06, "07": _h07}
+def _h08(p):
+    s = _read(p, "08_dess_surfaces")
+    _need(s, "08_dess_surfaces", ["surface", "volume error_%", "centroid offset_mm"])
+    t = _read(p, "08_dess_thickness")
+    _need(t, "08_dess_thickness", ["cartilage", "mean_mm"])
+    worst = s["volume error_%"].abs().idxmax()
+    return [Headline("surfaces vs their label's voxels: largest volume error, largest centroid offset",
+                     f"{s['volume error_%'][worst]:+.1f} % ({s.surface[worst].replace('_', ' ')}), "
+                     f"{s['centroid offset_mm'].max():.2f} mm", "08_dess_surfaces"),
+            Headline("mean cartilage thickness, patella / femur",
+                     " / ".join(f"{float(t.set_index('cartilage').loc[b, 'mean_mm']):.2f} mm" for b in ("patella", "femur")),
+                     "08_dess_thickness")]
+
+
+_HEADLINES = {"00": _h00, "01": _h01, "02": _h02, "03": _h03, "04": _h04, "05": _h05, "06": _h06, "07": _h07,
+              "08": _h08}
 
 
 def headlines(number: str, processed_dir=PROCESSED) -> list[Headline]:
