@@ -13,7 +13,7 @@ import importlib
 import importlib.util
 
 #: Section modules in the order they print; each has ``main()`` or ``run()``.
-SECTIONS = ("contact", "engines", "kinematics", "seating", "batch")
+SECTIONS = ("contact", "engines", "kinematics", "seating", "batch", "imaging")
 
 
 def main() -> None:
