@@ -466,16 +466,22 @@ def dsx_pose_jump(tmp_path):
     import pandas as pd
 
     from pfdea.layout import read_dsx_trial
-    from pfdea.synth.example import example_cohort_dir
 
-    df = pd.read_csv(example_cohort_dir() / "s04" / "dsx" / "trial_1.csv")
-    rows = df.index[df.body == "patella"]
-    df.loc[rows[len(rows) // 2], "t03"] += 40.0                       # one frame 40 mm off
-    df.to_csv(tmp_path / "trial_1.csv", index=False)
+    # a smooth walk (10 mm and 1 degree a frame), one patella frame 40 mm off its neighbours
+    rows = []
+    for f in range(30):
+        for body in ("femur", "patella"):
+            T = frames.rotation("z", 1.0 * f)
+            T[:3, 3] = [10.0 * f, 500.0 + (40.0 if body == "patella" else 0.0), 900.0]
+            if body == "patella" and f == 15:
+                T[0, 3] += 40.0
+            rows.append({"frame": f, "time_s": f / 100, "body": body,
+                         **{f"t{i}{j}": T[i, j] for i in range(4) for j in range(4)}})
+    pd.DataFrame(rows).to_csv(tmp_path / "trial_1.csv", index=False)
     trial = read_dsx_trial(tmp_path / "trial_1.csv")
 
     def check():
-        assert len(trial["warnings"]) == 1 and "patella" in trial["warnings"][0]
+        assert len(trial["warnings"]) == 1 and "patella" in trial["warnings"][0] and "[15]" in trial["warnings"][0]
     return check
 
 

@@ -82,9 +82,9 @@ def test_same_numbers_as_gait_analyze_cohort(serial, cohort):
         np.testing.assert_array_equal(k[f"{c}_x"], k[f"{c}_y"])
 
 
-@pytest.mark.parametrize("workers", [1, 2])
-def test_dask_workers_give_the_serial_table(serial, cohort, tmp_path, workers):
-    res = batch.run_batch(cohort, tmp_path, workers=workers, ids=IDS, progress=False)
+def test_dask_workers_give_the_serial_table(serial, cohort, tmp_path):
+    # two workers (one worker is the same code path; the killed-worker test below also runs two)
+    res = batch.run_batch(cohort, tmp_path, workers=2, ids=IDS, progress=False)
     assert res.ok and len(res.computed) == 6
     pd.testing.assert_frame_equal(batch.read_frames(tmp_path), _subset(serial[1]))
 

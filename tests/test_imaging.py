@@ -488,8 +488,11 @@ def test_cli_import_labels(tmp_path, capsys):
     assert cli.main(["import-labels", str(im.dess_knee_path()), "--labels", "femur=5,patella=x",
                      "--side", "R", "--out", str(tmp_path / "bad")]) == 2
     assert "'patella=x' must be NAME=INTEGER" in capsys.readouterr().err
+    full = im.read_labels(im.dess_knee_path())                  # at half the in-plane resolution (quick)
+    half = im.write_labels(im.LabelImage.from_array(full.array[::2, ::2], full.affine @ np.diag([2, 2, 1, 1])),
+                           tmp_path / "half.nrrd")
     out = tmp_path / "dess"
-    assert cli.main(["import-labels", str(im.dess_knee_path()), "--labels",
+    assert cli.main(["import-labels", str(half), "--labels",
                      "femur=5,femoral_cartilage=1,patella=7,patellar_cartilage=4,tibia=6,fibula=8",
                      "--side", "R", "--out", str(out), "--edge-mm", "2.0"]) == 0
     printed = capsys.readouterr().out
