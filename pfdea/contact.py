@@ -1150,12 +1150,12 @@ def _assemble(patella, femur, material, rows, depth_s, partner_s, beyond_rows, s
         max_depth_mm=settings["max_depth"], warnings=notes, status=status, gap_mm=gap)
 
 
-def _no_contact_status(patella: Cartilage, femur: Cartilage, max_depth: float) -> tuple[str, float]:
+def _no_contact_status(patella: Cartilage, femur: Cartilage, max_depth: float, tree=None) -> tuple[str, float]:
     """``("separated", gap)`` or ``("interpenetrating", -depth)`` of a pose without springs: the
     patellar face centre nearest the femoral surface, on which side of its nearest femoral face
     (a patella farther than 5 search depths from every femoral face is separated, on either side)."""
     F, Fn = femur.centers, femur.normals
-    distance, nearest = cKDTree(F).query(patella.centers, k=1)
+    distance, nearest = (cKDTree(F) if tree is None else tree).query(patella.centers, k=1)
     i = int(np.argmin(distance))
     side = float(np.dot(patella.centers[i] - F[nearest[i]], Fn[nearest[i]]))
     if side >= 0 or distance[i] > 5.0 * max_depth:
@@ -1463,6 +1463,23 @@ def solve_trajectory(patella: Cartilage, femur: Cartilage, material: Material, T
                  f"load, so area and force are too low there; raise max_depth_mm or check the poses "
                  f"(Trajectory.frames.n_beyond_search)",)
         warnings.warn(notes[0], ContactWarning, stacklevel=2)
+    # frames without a spring: apart, or pushed through each other beyond the search (zero is then no measurement)
+    empty = np.flatnonzero((cols["n_faces"] == 0) & (cols["n_beyond_search"] == 0))
+    if len(empty):
+        femur_root = femur._root._with_pose(np.eye(4))
+        tree = cKDTree(femur_root.centers)
+        through = [(int(f), gap) for f in empty
+                   for status, gap in [_no_contact_status(patella._root._with_pose(Ms[f]), femur_root,
+                                                          settings["max_depth"], tree)]
+                   if status == "interpenetrating"]
+        if through:
+            shown = ", ".join(str(f) for f, _ in through[:10]) + (", ..." if len(through) > 10 else "")
+            notes += (f"solve_trajectory: {len(through)} of {N} frames (frames {shown}) have no contact because the "
+                      f"patella lies behind the femoral cartilage surface (up to {-min(g for _, g in through):.3g} mm, "
+                      f"beyond the search depth max_depth_mm={settings['max_depth']:g} mm): the bodies are pushed "
+                      f"through each other there (swapped body labels, wrong units, a pose jump?), and their area "
+                      f"0 / force 0 is not a measurement",)
+            warnings.warn(notes[-1], ContactWarning, stacklevel=2)
     n_bone = int(np.count_nonzero(h == 0)) if material.bone is None else 0
     if n_bone:
         notes += (_bone_on_bone_message(n_bone, "solve_trajectory: over all frames, "),)

@@ -443,6 +443,22 @@ def contact_pushed_through_beyond_search(tmp_path):
     return check
 
 
+@case(r"solve_trajectory: 1 of 3 frames \(frames 1\) have no contact because the patella lies behind",
+      r"swapped body labels", raises=None, warns=contact.ContactWarning,
+      note="issue 27, before: a trajectory frame pushed through read as area 0 and force 0")
+def trajectory_frame_pushed_through(tmp_path):
+    patella, femur = _pushed_through(0.0)                              # 1 mm apart
+    T = np.repeat(np.eye(4)[None], 3, axis=0)
+    T[0, 2, 3] = -1.5                                                  # 0.5 mm into the layers: contact
+    T[1, 2, 3] = -40.0                                                 # 39 mm through: beyond the search
+    run = contact.solve_trajectory(patella, femur, contact.Material(), T)
+
+    def check():
+        assert run.frames.n_faces.tolist()[1:] == [0, 0] and run.frames.n_faces[0] > 0
+        assert len(run.warnings) == 1                                  # frame 2 (apart) says nothing
+    return check
+
+
 @case(r"no contact found, but the patella lies behind", raises=None, warns=contact.ContactWarning)
 def contact_separated_is_not_flagged(tmp_path):
     """The counter-case: a patella 1 mm above the femur is 'separated', and says nothing."""
@@ -514,6 +530,6 @@ def test_the_table_covers_the_issue():
                    "transform_reflected", "transform_non_rigid_row_major_rows", "material_negative_modulus",
                    "film_truncated_frame", "film_mirrored_columns", "registration_unrelated_shapes",
                    "material_absurd_modulus", "cartilage_inconsistent_winding", "contact_pushed_through_beyond_search",
-                   "dsx_pose_jump"):
+                   "dsx_pose_jump", "trajectory_frame_pushed_through"):
         assert needed in names
     assert all(c.match for c in CASES), "every case asserts key words of its message"
