@@ -71,13 +71,15 @@ def slices_figure(image, surfaces: dict, slices, title: str = ""):
         for name, mesh in surfaces.items():
             segments = slice_contours(mesh, image, int(k))
             if segments:
-                ax.add_collection(LineCollection(segments, colors=CONTOUR_COLOURS.get(name, "k"), linewidths=0.9,
-                                                 label=name.replace("_", " ")))
+                ax.add_collection(LineCollection(segments, colors=CONTOUR_COLOURS.get(name, "k"), linewidths=0.9))
         ax.set_title(f"slice k = {int(k)}", fontsize=10)
         ax.set_xlabel("voxel i (first voxel axis)")
         ax.set_ylabel("voxel j (second voxel axis)")
         ax.set_aspect(float(image.spacing[1] / image.spacing[0]))
-    axes[0][0].legend(loc="lower left", fontsize=8, framealpha=0.8)
+    from matplotlib.lines import Line2D
+
+    handles = [Line2D([], [], color=CONTOUR_COLOURS.get(name, "k"), label=name.replace("_", " ")) for name in surfaces]
+    axes[0][0].legend(handles=handles, loc="lower left", fontsize=8, framealpha=0.8)
     if title:
         fig.suptitle(title, fontsize=11)
     return fig
