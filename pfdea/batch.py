@@ -375,21 +375,19 @@ def _cop_in_patellar_frame(facets: pd.DataFrame, poses: list[dict], patella_fram
 
 
 def _write_partition(df: pd.DataFrame, path: Path, meta: dict) -> None:
-    """Write ``df`` to ``path`` atomically: a temporary file in the same folder, then os.replace."""
+    """Write ``df`` to ``path`` atomically (:func:`pfdea.outputs.writing`: a temporary file in the same
+    folder, then a rename)."""
     import pyarrow as pa
     import pyarrow.parquet as pq
+
+    from pfdea.outputs import writing
 
     table = pa.Table.from_pandas(df, preserve_index=False)
     table = table.replace_schema_metadata({**(table.schema.metadata or {}),
                                            _META_KEY: json.dumps(meta, sort_keys=True).encode()})
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.parent / f".{path.name}.{uuid.uuid4().hex}.tmp"
-    try:
+    # ownership is the caller's: a partition is pfdea's by its own metadata (_not_ours), not by a record
+    with writing(path, check_owner=False) as tmp:
         pq.write_table(table, tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
 
 
 def _partition_meta(path: Path) -> dict | None:

@@ -35,7 +35,6 @@ from __future__ import annotations
 import gzip
 import hashlib
 import json
-import os
 import struct
 import time
 import warnings
@@ -446,7 +445,7 @@ def write_labels(image: LabelImage, path) -> Path:
     >>> back.array.shape, back.count(3), np.allclose(back.affine, np.diag([0.4, 0.4, 0.8, 1]))
     ((5, 6, 7), 27, True)
     """
-    from pfdea.outputs import record_written, refuse_foreign
+    from pfdea.outputs import record_written, writing
 
     if not isinstance(image, LabelImage):
         raise InputError(f"write_labels: expected a LabelImage, got {type(image).__name__}")
@@ -457,20 +456,13 @@ def write_labels(image: LabelImage, path) -> Path:
     D = image.directions
     if suffix in (".nii", ".nii.gz") and not np.allclose(D.T @ D, np.eye(3), atol=1e-6):
         raise InputError(f"{path}: NIfTI needs orthogonal voxel axes; this affine is sheared")
-    refuse_foreign([path])
     sitk = _sitk()
     img = sitk.GetImageFromArray(np.ascontiguousarray(image.array.transpose(2, 1, 0)))
     img.SetSpacing([float(s) for s in image.spacing])
     img.SetDirection([float(v) for v in D.ravel()])
     img.SetOrigin([float(v) for v in image.affine[:3, 3]])
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{os.getpid()}.tmp.{path.name}")
-    try:
+    with writing(path, keep_suffix=True) as tmp:   # refuses a file pfdea did not write; SimpleITK needs the suffix
         sitk.WriteImage(img, str(tmp), True)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
     record_written(path.parent, [path])
     return path
 

@@ -42,8 +42,8 @@ from typing import Iterable
 
 from .errors import InputError
 
-__all__ = ["RECORD_NAME", "write_atomic", "replace_together", "temporary_beside", "record_written",
-           "is_ours", "refuse_foreign", "sha256_bytes", "write_folder"]
+__all__ = ["RECORD_NAME", "write_atomic", "replace_together", "writing", "temporary_beside", "record_written",
+           "is_ours", "refuse_foreign", "sha256_bytes", "file_sha256", "write_folder"]
 
 #: File name of the written-files record (a JSON map of relative path -> SHA-256).
 RECORD_NAME = ".pfdea-written.json"
@@ -54,7 +54,25 @@ def sha256_bytes(data: bytes) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def _file_sha256(path: Path) -> str:
+def file_sha256(path) -> str:
+    """SHA-256 hex digest of a file's bytes (the one file hash of pfdea: ownership records, provenance).
+
+    Raises
+    ------
+    InputError
+        ``path`` is not a file.
+
+    Examples
+    --------
+    >>> import tempfile, os
+    >>> p = os.path.join(tempfile.mkdtemp(), "x.txt")
+    >>> _ = open(p, "w").write("abc")
+    >>> file_sha256(p)[:12]
+    'ba7816bf8f01'
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such file (cannot hash it for provenance)")
     h = hashlib.sha256()
     with open(path, "rb") as fh:
         for chunk in iter(lambda: fh.read(1 << 20), b""):
@@ -62,13 +80,57 @@ def _file_sha256(path: Path) -> str:
     return h.hexdigest()
 
 
-def temporary_beside(path) -> Path:
-    """A new, empty, hidden temporary file in ``path``'s folder (same file system: renames are atomic)."""
+def temporary_beside(path, keep_suffix: bool = False) -> Path:
+    """A new, empty, hidden temporary file in ``path``'s folder (same file system: renames are atomic).
+
+    Its name ends in ``.tmp`` (so that no glob of the target's kind, e.g. ``*.parquet``, sees it),
+    or, with ``keep_suffix``, in the target's own suffixes (``x.nii.gz`` ->
+    ``.x.<random>.tmp.nii.gz``), for a writer that picks its format by the suffix (SimpleITK).
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    suffixes = "".join(path.suffixes) if keep_suffix else ""
+    stem = path.name[: len(path.name) - len(suffixes)]
+    fd, name = tempfile.mkstemp(prefix=f".{stem}.", suffix=f".tmp{suffixes}", dir=path.parent)
     os.close(fd)
     return Path(name)
+
+
+@contextlib.contextmanager
+def writing(path, check_owner: bool = True, keep_suffix: bool = False):
+    """Yield a temporary path beside ``path`` for a writer that needs a file name (SimpleITK,
+    pyarrow); when the block ends without an error the file is flushed to disk and renamed over
+    ``path``, otherwise it is removed and ``path`` is left as it was.
+
+    Parameters
+    ----------
+    path : path-like
+    check_owner : bool
+        As in :func:`write_atomic` (refused before anything is written).
+    keep_suffix : bool
+        The temporary name ends with the target's suffixes (:func:`temporary_beside`).
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> target = pathlib.Path(tempfile.mkdtemp()) / "t.bin"
+    >>> with writing(target) as tmp:
+    ...     _ = tmp.write_bytes(b"123")
+    >>> target.read_bytes(), sorted(p.name for p in target.parent.iterdir())
+    (b'123', ['t.bin'])
+    """
+    path = Path(path)
+    if check_owner:
+        refuse_foreign([path])
+    tmp = temporary_beside(path, keep_suffix)
+    try:
+        yield tmp
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        with contextlib.suppress(FileNotFoundError):
+            tmp.unlink()
 
 
 def _fill(tmp: Path, data) -> None:
@@ -173,7 +235,7 @@ def record_written(root, paths: Iterable) -> None:
         files = _read_record(record)
         for p in paths:
             p = Path(p)
-            files[p.resolve().relative_to(root.resolve()).as_posix()] = _file_sha256(p)
+            files[p.resolve().relative_to(root.resolve()).as_posix()] = file_sha256(p)
         text = json.dumps({"what": "files written by pfdea (relative path: SHA-256)", "files": files},
                           indent=0, sort_keys=True) + "\n"
         replace_together({record: text}, check_owner=False)
@@ -186,7 +248,7 @@ def _listed(path: Path) -> bool:
         if record.is_file():
             sha = _read_record(record).get(resolved.relative_to(folder).as_posix())
             if sha is not None:
-                return sha == _file_sha256(resolved)
+                return sha == file_sha256(resolved)
     return False
 
 
@@ -199,7 +261,7 @@ def _provenance_pair(path: Path) -> bool:
             sha = record.get("table_sha256")
             if sha is None:                      # written by a pfdea that did not record it
                 return True
-            return _file_sha256(path) in (sha, record.get("previous_table_sha256"))
+            return file_sha256(path) in (sha, record.get("previous_table_sha256"))
         if path.suffix == ".json":
             record = json.loads(path.read_text())
             return isinstance(record, dict) and (("pfdea_version" in record and "table" in record)

@@ -6,7 +6,6 @@ collaborator can tell exactly what produced a number.
 from __future__ import annotations
 
 import datetime
-import hashlib
 import json
 import platform
 from pathlib import Path
@@ -16,28 +15,8 @@ import pandas as pd
 
 from . import __version__
 from .errors import InputError
+from .outputs import file_sha256, replace_together, sha256_bytes
 from .paths import PROCESSED, ROOT
-
-
-def file_sha256(path: str | Path) -> str:
-    """SHA-256 hex digest of a file's bytes.
-
-    Examples
-    --------
-    >>> import tempfile, os
-    >>> p = os.path.join(tempfile.mkdtemp(), "x.txt")
-    >>> _ = open(p, "w").write("abc")
-    >>> file_sha256(p)[:12]
-    'ba7816bf8f01'
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such file (cannot hash it for provenance)")
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for chunk in iter(lambda: fh.read(1 << 20), b""):
-            h.update(chunk)
-    return h.hexdigest()
 
 
 def _relative(path: Path) -> str:
@@ -84,8 +63,6 @@ def save_table(
     >>> out.name
     'demo.csv'
     """
-    from .outputs import replace_together, sha256_bytes
-
     out_dir = Path(out_dir) if out_dir is not None else PROCESSED
     out_dir.mkdir(parents=True, exist_ok=True)
     csv_path = out_dir / f"{name}.csv"
