@@ -981,10 +981,10 @@ def write_iscan(path, pressure, spacing_mm=TEKSCAN_5051_SPACING_MM, units="MPa",
         lines.extend(",".join(BLANK if b else _fmt(v) for v, b in zip(row, brow))
                      for row, brow in zip(frame, hole.tolist()))
         lines.append("")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with open(path, "w", newline="", encoding="utf-8") as fh:
-        fh.write(newline.join(lines) + newline)
+    from pfdea.outputs import write_atomic
+
+    # atomic (temporary name, then rename); like any exporter it writes the path it is given, as before
+    write_atomic(path, newline.join(lines) + newline, check_owner=False)
 
 
 # --------------------------------------------------------------------------------------- facets
