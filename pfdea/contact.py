@@ -1113,12 +1113,21 @@ def _bone_on_bone_message(n_springs: int, where: str = "") -> str:
             f"law gives them no stress (they are in over_thickness); pass Material(bone=BoneLayer()) to load them")
 
 
+def _spring_stress(material, depth, h_casting, h_target) -> tuple[np.ndarray, np.ndarray]:
+    """Total thickness and stress (MPa) of springs of deformation ``depth`` between a casting face of
+    cartilage thickness ``h_casting`` and the target face it meets (``h_target``), in mm.
+
+    The one place where every solver (one pose, trajectories) turns spring depths into stress, so that a
+    material whose law needs each layer's thickness on its own sees them."""
+    h = h_casting + h_target
+    return h, material.stress(depth, h)
+
+
 def _assemble(patella, femur, material, rows, depth_s, partner_s, beyond_rows, settings, warn=True) -> ContactResult:
     """Dense per-face arrays and totals from the sparse springs (``rows`` sorted, as every spring
     finder gives them)."""
     n = patella.n_faces
-    h_s = patella.thickness[rows] + femur.thickness[partner_s]
-    stress_s = material.stress(depth_s, h_s)
+    h_s, stress_s = _spring_stress(material, depth_s, patella.thickness[rows], femur.thickness[partner_s])
     over_s = depth_s >= h_s
     dense = {}
     for name, values in (("depth", depth_s), ("stress", stress_s), ("h", h_s)):
@@ -1404,8 +1413,7 @@ def solve_trajectory(patella: Cartilage, femur: Cartilage, material: Material, T
         bar.close()
     frame = frame.astype(np.int64)
     b_frame = b_frame.astype(np.int64)
-    h = patella.thickness[row] + femur.thickness[partner]
-    stress = material.stress(depth, h)
+    h, stress = _spring_stress(material, depth, patella.thickness[row], femur.thickness[partner])
     area = patella.areas[row]
     load = stress * area
     over = depth >= h
