@@ -82,7 +82,7 @@ LOG_LAW_LIMIT = 0.99
 MAX_MODULUS_MPA = 1e6
 #: Seed B.1.5: ``rangesearch(fcart_Mdl, IC, 6.0)`` radius (mm).
 SEED_SEARCH_RADIUS_MM = 6.0
-#: Seed B.1.5: candidates kept when ``n_p . unit(c_f - c_p) < -0.99`` (the cone along -normal).
+#: Seed B.1.5: candidates kept when ``dot(n_p, unit(c_f - c_p)) < -0.99`` (the cone along -normal).
 SEED_CONE_DOT = -0.99
 #: Seed B.1.5: ``threshold = threshold_norms = -0.7`` for the penetration tests.
 SEED_THRESHOLD = -0.7
@@ -349,6 +349,10 @@ class Cartilage:
     def _vertex_tree(self):
         return self._root_cache("vertex_tree", lambda root: cKDTree(root._root_vertices))
 
+    def _center_tree(self):
+        """KD-tree of the root-frame face centres (built once, shared by every pose)."""
+        return self._root_cache("center_tree", lambda root: cKDTree(root._root_centers))
+
     def _vertex_faces(self):
         """(n_vertices, max_valence) face indices per vertex, padded with -1."""
         def build(root):
@@ -529,7 +533,11 @@ class Material:
             return stiffened_stress(depth, h, self)
         d = np.maximum(np.asarray(depth, dtype=np.float64), 0.0)
         h = np.asarray(h, dtype=np.float64)
-        ratio = np.divide(d, h, out=np.zeros(np.broadcast(d, h).shape), where=h > 0)
+        positive = h > 0
+        if positive.all():
+            ratio = d / h        # (the same quotients as the masked division below, without its mask)
+        else:
+            ratio = np.divide(d, h, out=np.zeros(np.broadcast(d, h).shape), where=positive)
         if self.law == "linear":
             return self.K * ratio
         lim = LOG_LAW_LIMIT
@@ -675,18 +683,33 @@ class ContactResult:
             self.beyond_search = np.zeros(len(self.depth), dtype=bool)
         rows = np.flatnonzero(self.in_contact)
         self.__dict__.update(_totals(self.areas[rows], self.stress[rows], self.normals[rows],
-                                     self.over_thickness, self.beyond_search))
+                                     int(np.count_nonzero(self.over_thickness)),
+                                     int(np.count_nonzero(self.beyond_search))))
 
     @classmethod
-    def _from_springs(cls, totals: dict, **fields) -> "ContactResult":
+    def _from_springs(cls, totals: dict, springs: "_Springs", **fields) -> "ContactResult":
         """The result of :func:`_assemble`, whose totals it computed from the sparse springs.
 
-        The same numbers as ``ContactResult(**fields)`` (the springs are its contact faces in
-        order), without finding the contact faces again.
+        The same numbers as ``ContactResult(**fields)`` with the dense arrays of ``springs`` (the
+        springs are its contact faces in order), without finding the contact faces again.  The
+        per-face arrays (``depth``, ``stress``, ``in_contact``, ``partner``, ``h``,
+        ``over_thickness``, ``beyond_search``) are built from ``springs`` on first access
+        (:meth:`__getattr__`), so a caller that reads only the totals never pays for them.
         """
         result = cls.__new__(cls)
         result.__dict__.update(fields, **totals)
+        result.__dict__["_springs"] = springs
         return result
+
+    def __getattr__(self, name):
+        # called only for attributes missing from __dict__: a per-face array of a result made by
+        # _from_springs, built once from its sparse springs and kept
+        springs = self.__dict__.get("_springs")
+        if springs is None or name not in _Springs.DENSE:
+            raise AttributeError(f"{type(self).__name__!r} object has no attribute {name!r}")
+        value = springs.dense(name)
+        self.__dict__[name] = value
+        return value
 
     @property
     def faces_over_thickness(self) -> np.ndarray:
@@ -701,17 +724,50 @@ class ContactResult:
     @property
     def peak_mpa(self) -> float:
         """Largest stress (MPa), 0 without contact."""
+        springs = self.__dict__.get("_springs")
+        if "stress" not in self.__dict__ and springs is not None:
+            return float(springs.stress.max(initial=0.0))   # the same maximum, without the dense array
         return float(self.stress.max(initial=0.0))
 
 
-def _totals(areas, stress, normals, over_thickness, beyond_search) -> dict:
+@dataclass(frozen=True)
+class _Springs:
+    """The sparse springs of one pose (:func:`_assemble`), from which :class:`ContactResult` builds its
+    per-face arrays when they are first read."""
+
+    n: int
+    rows: np.ndarray
+    depth: np.ndarray
+    stress: np.ndarray
+    h: np.ndarray
+    partner: np.ndarray
+    over: np.ndarray
+    beyond_rows: np.ndarray
+
+    DENSE = frozenset(("depth", "stress", "h", "partner", "in_contact", "over_thickness", "beyond_search"))
+
+    def dense(self, name: str) -> np.ndarray:
+        """The (n,) per-face array ``name`` of :class:`ContactResult`."""
+        if name in ("depth", "stress", "h"):
+            out = np.zeros(self.n)
+            out[self.rows] = getattr(self, name)
+        elif name == "partner":
+            out = np.full(self.n, -1, dtype=np.int64)
+            out[self.rows] = self.partner
+        else:
+            out = np.zeros(self.n, dtype=bool)
+            out[{"in_contact": self.rows, "over_thickness": self.rows[self.over],
+                 "beyond_search": self.beyond_rows}[name]] = True
+        return out
+
+
+def _totals(areas, stress, normals, n_over_thickness: int, n_beyond_search: int) -> dict:
     """The totals of :class:`ContactResult` from its contacting faces' areas, stresses and normals."""
     pa = stress * areas
     # (not pa @ normals: a BLAS product that OpenBLAS may thread, and stall on a busy machine)
     return {"area_mm2": float(areas.sum()), "force_n": float(pa.sum()),
             "force_vector": -np.einsum("i,ij->j", pa, normals),
-            "n_over_thickness": int(np.count_nonzero(over_thickness)),
-            "n_beyond_search": int(np.count_nonzero(beyond_search))}
+            "n_over_thickness": n_over_thickness, "n_beyond_search": n_beyond_search}
 
 
 # ------------------------------------------------------------------------------------------------
@@ -807,14 +863,15 @@ def _exact_rays(X, blocks):
     n = len(X)
 
     def exact_rays(rows):
+        # X.take(rows, axis=0): the rows X[rows] holds, about five times faster
         if len(blocks) == 1:
-            r = X[rows] @ blocks[0]
+            r = X.take(rows, axis=0) @ blocks[0]
         else:
             frame, ray = np.divmod(rows, n)
             cuts = np.searchsorted(frame, np.arange(len(blocks) + 1))
             r = np.empty((len(rows), 6))
             for j in np.flatnonzero(np.diff(cuts)):
-                np.matmul(X[ray[cuts[j]:cuts[j + 1]]], blocks[j], out=r[cuts[j]:cuts[j + 1]])
+                np.matmul(X.take(ray[cuts[j]:cuts[j + 1]], axis=0), blocks[j], out=r[cuts[j]:cuts[j + 1]])
         return r[:, :3], r[:, 3:]
     return exact_rays
 
@@ -841,14 +898,17 @@ def patella_rays(patella: Cartilage, femur: Cartilage) -> np.ndarray:
 def _ray_hits(patella: Cartilage, femur: Cartilage, M, search: float, hit_rule: str, engine: str):
     """Sparse nearest hits of the patellar rays (root frames, pose ``M``) within ``search``.
 
-    Returns ``rows, t, face, n_dot`` (``n_dot = n_p . n_f`` at the hit) for the rays that hit.
+    Returns ``rows, t, face, n_dot`` (``n_dot = n_p . n_f`` at the hit) for the rays that hit; with
+    the Embree engine ``t`` may exceed ``search`` (or be ``inf``) on some of them (the search cut is
+    left to :func:`_spring_rule`, which makes it in the same pass as its own tests).
     """
     index = femur._ray_index(engine)
     if engine == "embree":
         B = _pose_block(M)
         rows, t, face, _, nd = index.hits(_pose_rays32(patella._ray_columns32(), B, index.backoff), search,
                                           _exact_rays(patella._ray_rows(), [B]),
-                                          "against_ray" if hit_rule == "facing" else None)
+                                          "against_ray" if hit_rule == "facing" else None,
+                                          cut=False, directions=False)
         return rows, t, face, -nd
     R, tt = M[:3, :3], M[:3, 3]
     c_root, n_root = patella._root._root_centers, patella._root._root_normals
@@ -868,16 +928,20 @@ def _ray_springs(patella: Cartilage, femur: Cartilage, M, max_depth: float, max_
 
 
 def _spring_rule(t, n_dot, max_depth: float, max_normal_dot: float, hit_rule: str):
-    """Masks ``(spring, beyond)`` of ray hits at distance ``t`` with ``n_dot = n_p . n_f``."""
+    """Masks ``(spring, beyond)`` of ray hits at distance ``t`` with ``n_dot = n_p . n_f``.
+
+    Hits beyond the search (``t > BEYOND_SEARCH_FACTOR * max_depth``, ``inf`` included) are neither.
+    """
+    deeper = (t > max_depth) & (t <= BEYOND_SEARCH_FACTOR * max_depth)
     if hit_rule == "facing":
         # only facing triangles are hits; grazing ones (n_p . n_f >= max_normal_dot) are no springs
         ok = n_dot < max_normal_dot
         spring = ok & (t > 0.0) & (t <= max_depth)
-        beyond = ok & (t > max_depth) & (n_dot < 0.0)
+        beyond = ok & deeper & (n_dot < 0.0)
     else:
         # JAM: every hit is a spring; a hit beyond the search counts as a missed spring when it faces
         spring = (t > 0.0) & (t <= max_depth)
-        beyond = (t > max_depth) & (n_dot < 0.0)
+        beyond = deeper & (n_dot < 0.0)
     return spring, beyond
 
 
@@ -1067,8 +1131,10 @@ def _check_bodies(patella, femur, material):
         raise InputError(f"patella: expected a pfdea.contact.Cartilage, got {type(patella).__name__}")
     if not isinstance(femur, Cartilage):
         raise InputError(f"femur: expected a pfdea.contact.Cartilage, got {type(femur).__name__}")
-    if not isinstance(material, Material):
-        raise InputError(f"material: expected a pfdea.contact.Material, got {type(material).__name__}")
+    if not isinstance(material, Material) and not callable(getattr(material, "spring_stress", None)):
+        raise InputError(f"material: expected a pfdea.contact.Material (or a layered material with a "
+                         f"spring_stress(depth, h_casting, h_target) method, such as pfdea.jam.LayeredMaterial), "
+                         f"got {type(material).__name__}")
 
 
 def _solve_settings(method, max_depth_mm, max_normal_dot, hit_rule, engine) -> dict:
@@ -1118,26 +1184,24 @@ def _spring_stress(material, depth, h_casting, h_target) -> tuple[np.ndarray, np
     cartilage thickness ``h_casting`` and the target face it meets (``h_target``), in mm.
 
     The one place where every solver (one pose, trajectories) turns spring depths into stress, so that a
-    material whose law needs each layer's thickness on its own sees them."""
+    material whose law needs each layer's thickness on its own sees them: a material other than
+    :class:`Material` that has ``spring_stress(depth, h_casting, h_target) -> (h, stress)`` (each layer
+    its own E, nu and h, e.g. :class:`pfdea.jam.LayeredMaterial`) computes both itself."""
+    layered = None if isinstance(material, Material) else getattr(material, "spring_stress", None)
+    if layered is not None:
+        h, stress = layered(depth, h_casting, h_target)
+        return np.asarray(h, dtype=np.float64), np.asarray(stress, dtype=np.float64)
     h = h_casting + h_target
     return h, material.stress(depth, h)
 
 
 def _assemble(patella, femur, material, rows, depth_s, partner_s, beyond_rows, settings, warn=True) -> ContactResult:
-    """Dense per-face arrays and totals from the sparse springs (``rows`` sorted, as every spring
-    finder gives them)."""
+    """Totals and (built when first read) dense per-face arrays from the sparse springs (``rows``
+    sorted and distinct, as every spring finder gives them)."""
     n = patella.n_faces
-    h_s, stress_s = _spring_stress(material, depth_s, patella.thickness[rows], femur.thickness[partner_s])
+    h_s, stress_s = _spring_stress(material, depth_s, patella.thickness.take(rows), femur.thickness.take(partner_s))
     over_s = depth_s >= h_s
-    dense = {}
-    for name, values in (("depth", depth_s), ("stress", stress_s), ("h", h_s)):
-        dense[name] = np.zeros(n)
-        dense[name][rows] = values
-    dense["partner"] = np.full(n, -1, dtype=np.int64)
-    dense["partner"][rows] = partner_s
-    for name, where in (("in_contact", rows), ("over_thickness", rows[over_s]), ("beyond_search", beyond_rows)):
-        dense[name] = np.zeros(n, dtype=bool)
-        dense[name][where] = True
+    springs = _Springs(n, rows, depth_s, stress_s, h_s, partner_s, over_s, beyond_rows)
     notes = ()
     status, gap = ("beyond_search" if len(beyond_rows) else "contact"), float("nan")
     if len(beyond_rows):
@@ -1152,9 +1216,12 @@ def _assemble(patella, femur, material, rows, depth_s, partner_s, beyond_rows, s
     if warn:
         for note in notes:
             warnings.warn(note, ContactWarning, stacklevel=3)
-    totals = _totals(patella.areas[rows], stress_s, patella.normals[rows], over_s, dense["beyond_search"])
+    totals = _totals(patella.areas.take(rows), stress_s, patella.normals.take(rows, axis=0),
+                     int(np.count_nonzero(over_s)), len(beyond_rows))
+    # beyond_search now: the dataclass's class-level default (None) would hide it from __getattr__
     return ContactResult._from_springs(
-        totals, **dense, areas=patella.areas, centers=patella.centers, normals=patella.normals,
+        totals, springs, beyond_search=springs.dense("beyond_search"), areas=patella.areas, centers=patella.centers,
+        normals=patella.normals,
         method=settings["method"], law=material.law, hit_rule=settings["hit_rule"], engine=settings["engine"],
         max_depth_mm=settings["max_depth"], warnings=notes, status=status, gap_mm=gap)
 
@@ -1164,12 +1231,34 @@ def _no_contact_status(patella: Cartilage, femur: Cartilage, max_depth: float, t
     patellar face centre nearest the femoral surface, on which side of its nearest femoral face
     (a patella farther than 5 search depths from every femoral face is separated, on either side)."""
     F, Fn = femur.centers, femur.normals
-    distance, nearest = (cKDTree(F) if tree is None else tree).query(patella.centers, k=1)
+    points, posed = patella.centers, False
+    if tree is None:
+        # the femur's tree is cached in its root frame (no build per pose); when the femur is posed, the
+        # patellar centres go to that frame and the distances are taken in the posed one, as a tree of
+        # the posed centres gives them
+        tree = femur._center_tree()
+        if not np.array_equal(femur.T_pose, np.eye(4)):
+            points, posed = _in_root_frame(patella.centers, patella.normals, femur)[0], True
+
+    def nearest_centres(bound=np.inf):
+        distance, nearest = tree.query(points, k=1, distance_upper_bound=bound)
+        if posed:
+            found = nearest < tree.n
+            near = F.take(np.where(found, nearest, 0), axis=0)
+            distance = np.where(found, np.sqrt(np.square(patella.centers - near).sum(axis=1)), np.inf)
+        return distance, nearest
+
+    # A full nearest-centre query costs 0.1-0.3 s on the Lenhart knee when the bodies are apart; bounded
+    # by the nearest distance of a few patellar centres it prunes all but the closest ones, and still
+    # finds the nearest of all (the same pair, the same distance)
+    bound = float(tree.query(points[::max(1, len(points) // 64)], k=1)[0].min())
+    distance, nearest = nearest_centres(bound * (1.0 + 1e-9) + 1e-9)
     i = int(np.argmin(distance))
     side = float(np.dot(patella.centers[i] - F[nearest[i]], Fn[nearest[i]]))
     if side >= 0 or distance[i] > 5.0 * max_depth:
         return "separated", float(distance[i])
     # behind the femoral surface: how deep the deepest patellar centre lies below its nearest femoral face
+    distance, nearest = nearest_centres()
     behind = np.einsum("ij,ij->i", patella.centers - F[nearest], Fn[nearest])
     return "interpenetrating", float(behind.min())
 
@@ -1305,13 +1394,15 @@ def _embree_batches(patella, femur, Ms, settings, progress_bar):
     search = BEYOND_SEARCH_FACTOR * settings["max_depth"]
     facing = "against_ray" if settings["hit_rule"] == "facing" else None
     out = []
+    buffer = np.empty((min(per, len(Ms)) * n, 6), dtype=np.float32)   # one ray buffer for every batch
     for k0 in range(0, len(Ms), per):
         Mk = Ms[k0:k0 + per]
-        rays32 = np.empty((len(Mk) * n, 6), dtype=np.float32)
+        rays32 = buffer[:len(Mk) * n]
         blocks = [_pose_block(M) for M in Mk]
         for j, B in enumerate(blocks):
             _pose_rays32(columns, B, index.backoff, out=rays32[j * n:(j + 1) * n])
-        rows, t, face, _, nd = index.hits(rays32, search, _exact_rays(X, blocks), facing)
+        rows, t, face, _, nd = index.hits(rays32, search, _exact_rays(X, blocks), facing, cut=False,
+                                          directions=False)
         n_dot = -nd
         f, r = np.divmod(rows, n)
         out.append((f + k0, r, t, face, n_dot))
@@ -1413,14 +1504,16 @@ def solve_trajectory(patella: Cartilage, femur: Cartilage, material: Material, T
         bar.close()
     frame = frame.astype(np.int64)
     b_frame = b_frame.astype(np.int64)
-    h, stress = _spring_stress(material, depth, patella.thickness[row], femur.thickness[partner])
-    area = patella.areas[row]
+    h, stress = _spring_stress(material, depth, patella.thickness.take(row), femur.thickness.take(partner))
+    area = patella.areas.take(row)
     load = stress * area
     over = depth >= h
     # centre of pressure and force in the femur's (given) frame: root-frame geometry by M, then F
-    M_rows = femur.T_pose @ Ms[frame] if len(frame) else np.zeros((0, 4, 4))
-    centre = np.einsum("mij,mj->mi", M_rows[:, :3, :3], patella._root._root_centers[row]) + M_rows[:, :3, 3]
-    normal = np.einsum("mij,mj->mi", M_rows[:, :3, :3], patella._root._root_normals[row])
+    # (one 4x4 product per frame, not per spring; rows gathered by take: the same numbers, several times faster)
+    FM = femur.T_pose @ Ms
+    R_rows, t_rows = FM[:, :3, :3].take(frame, axis=0), FM[:, :3, 3].take(frame, axis=0)
+    centre = np.einsum("mij,mj->mi", R_rows, patella._root._root_centers.take(row, axis=0)) + t_rows
+    normal = np.einsum("mij,mj->mi", R_rows, patella._root._root_normals.take(row, axis=0))
 
     def table(group, n_groups, b_group):
         count = np.bincount(group, minlength=n_groups)
@@ -1475,7 +1568,7 @@ def solve_trajectory(patella: Cartilage, femur: Cartilage, material: Material, T
     empty = np.flatnonzero((cols["n_faces"] == 0) & (cols["n_beyond_search"] == 0))
     if len(empty):
         femur_root = femur._root._with_pose(np.eye(4))
-        tree = cKDTree(femur_root.centers)
+        tree = femur._center_tree()
         through = [(int(f), gap) for f in empty
                    for status, gap in [_no_contact_status(patella._root._with_pose(Ms[f]), femur_root,
                                                           settings["max_depth"], tree)]

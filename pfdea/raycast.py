@@ -40,7 +40,7 @@ from pfdea import _checks
 from pfdea.errors import InputError
 
 __all__ = ["RayIndex", "EmbreeIndex", "first_hits", "moller_trumbore", "build_index", "embree_available",
-           "default_engine", "check_engine", "ENGINES"]
+           "default_engine", "check_engine", "ENGINES", "closest_point_on_surface", "first_ray_hit"]
 
 #: Ray engines: Intel Embree through Open3D, and the exact float64 marcher.
 ENGINES = ("embree", "exact")
@@ -337,6 +337,7 @@ class EmbreeIndex:
         self.triangles = tri
         self.normals = cross / np.where(length > 0, length, 1.0)[:, None]
         self.offsets = np.einsum("ij,ij->i", self.normals, tri[:, 0])
+        self._normals_T = np.ascontiguousarray(self.normals.T)    # (3, n): one contiguous row per component
         self.n_faces = len(faces)
         #: Rays start this far behind their origin (mm), so that single-precision rounding of an
         #: origin lying on or just in front of a triangle cannot step past it; hits behind the
@@ -371,13 +372,13 @@ class EmbreeIndex:
 
     def _refine(self, face, origins, directions):
         """Double-precision distance along each ray to the plane of its hit triangle."""
-        n = self.normals[face]
+        n = self.normals.take(face, axis=0)
         nd = np.einsum("ij,ij->i", n, directions)
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = (self.offsets[face] - np.einsum("ij,ij->i", n, origins)) / nd
+            t = (self.offsets.take(face) - np.einsum("ij,ij->i", n, origins)) / nd
         return t, nd
 
-    def hits(self, rays32, max_t, exact_rays, facing_normals=None):
+    def hits(self, rays32, max_t, exact_rays, facing_normals=None, cut: bool = True, directions: bool = True):
         """Sparse nearest hits: rows of the rays that hit within ``max_t``, their distance and face.
 
         Parameters
@@ -395,6 +396,14 @@ class EmbreeIndex:
             ``facing_normals(rows, directions) -> (m, 3)``; when given, only triangles with
             ``facing . n_tri < 0`` are hits, the others are passed through.  ``"against_ray"``
             means ``facing = -direction`` (triangles the ray leaves through along their normal).
+        cut : bool
+            Drop the rays whose refined hit lies beyond ``max_t`` (default).  ``False`` keeps every
+            ray whose single-precision hit lies within ``max_t``: ``t`` may then exceed ``max_t``,
+            and is ``inf`` (``face`` -1) where no wanted hit remains; for callers that apply their
+            own distance tests in the same pass (:func:`pfdea.contact.solve`).
+        directions : bool
+            Return the directions (default); ``False`` returns ``None`` in their place and saves
+            gathering them.
 
         Returns
         -------
@@ -407,46 +416,54 @@ class EmbreeIndex:
             raise InputError(f"facing_normals={facing_normals!r}: a callable or 'against_ray'")
         t32, prim = self.cast(rays32)
         rows = (t32 <= (max_t + self.backoff) * (1.0 + 1e-5) + 1e-4).nonzero()[0]
-        face = prim[rows].astype(np.int64)
+        # gathers by take(): the same values as fancy indexing, about five times faster on rows
+        face = prim.take(rows).astype(np.int64)
         o, d = exact_rays(rows)
-        n = self.normals[face]
-        nd = np.vecdot(n, d)
+        # n . d and n . o component by component: elementwise products and sums, rounded alike on every
+        # CPU and twice as fast as np.vecdot (one BLAS ddot call per row, FMA or not by the kernel)
+        n0, n1, n2 = (component.take(face) for component in self._normals_T)
+        nd = n0 * d[:, 0] + n1 * d[:, 1] + n2 * d[:, 2]
         with np.errstate(divide="ignore", invalid="ignore"):
-            t = (self.offsets[face] - np.vecdot(n, o)) / nd
+            t = (self.offsets.take(face) - (n0 * o[:, 0] + n1 * o[:, 1] + n2 * o[:, 2])) / nd
         ok = t >= 0.0
         if against:
             ok &= nd > 0.0
         elif facing_normals is not None:
-            ok &= np.einsum("ij,ij->i", facing_normals(rows, d), n) < 0.0
+            ok &= np.einsum("ij,ij->i", facing_normals(rows, d), self.normals.take(face, axis=0)) < 0.0
         if not ok.all():
             # all hits of these rays, nearest wanted one kept
             sub = np.flatnonzero(~ok)
-            facing = None if facing_normals is None else (-d[sub] if against else facing_normals(rows[sub], d[sub]))
-            r2, t2, f2 = self._all_hits(rays32[rows[sub]], o[sub], d[sub], facing)
+            d_sub = d.take(sub, axis=0)
+            facing = None if facing_normals is None else (-d_sub if against else facing_normals(rows[sub], d_sub))
+            r2, t2, f2 = self._all_hits(rays32.take(rows.take(sub), axis=0), o.take(sub, axis=0), d_sub, facing)
             t[sub] = np.inf
             face[sub] = -1
             t[sub[r2]] = t2
             face[sub[r2]] = f2
-            nd[sub[r2]] = np.einsum("ij,ij->i", self.normals[f2], d[sub[r2]])
+            nd[sub[r2]] = np.einsum("ij,ij->i", self.normals.take(f2, axis=0), d_sub.take(r2, axis=0))
+        if not directions:
+            d = None
+        if not cut:
+            return rows, t, face, d, nd
         keep = t <= max_t
         if keep.all():
             return rows, t, face, d, nd
-        return rows[keep], t[keep], face[keep], d[keep], nd[keep]
+        return rows[keep], t[keep], face[keep], None if d is None else d[keep], nd[keep]
 
     def _all_hits(self, rays32, origins, directions, facing):
         """Nearest wanted hit among all intersections of a few rays (``list_intersections``)."""
         out = self.scene.list_intersections(self._o3c.Tensor.from_numpy(np.ascontiguousarray(rays32)))
         ray = out["ray_ids"].numpy().astype(np.int64)
         face = out["primitive_ids"].numpy().astype(np.int64)
-        t, _ = self._refine(face, origins[ray], directions[ray])
+        t, _ = self._refine(face, origins.take(ray, axis=0), directions.take(ray, axis=0))
         ok = t >= 0.0
         if facing is not None:
-            ok &= np.einsum("ij,ij->i", facing[ray], self.normals[face]) < 0.0
+            ok &= np.einsum("ij,ij->i", facing.take(ray, axis=0), self.normals.take(face, axis=0)) < 0.0
         ray, face, t = ray[ok], face[ok], t[ok]
         order = np.lexsort((face, t, ray))
-        ray, face, t = ray[order], face[order], t[order]
-        first = np.r_[True, ray[1:] != ray[:-1]] if len(ray) else np.zeros(0, bool)
-        return ray[first], t[first], face[first]
+        ray, face, t = ray.take(order), face.take(order), t.take(order)
+        first = np.flatnonzero(np.r_[True, ray[1:] != ray[:-1]]) if len(ray) else np.zeros(0, np.int64)
+        return ray.take(first), t.take(first), face.take(first)
 
     def first_hits(self, origins, directions, max_t, facing_normals=None):
         """Nearest hit of each ray within ``max_t`` (same contract as :func:`first_hits`).

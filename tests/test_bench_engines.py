@@ -29,3 +29,13 @@ def test_cast_in_solve_refuses_a_solve_that_does_not_cast_through_the_index(monk
     with pytest.raises(RuntimeError, match="nothing was timed"):
         engines.cast_in_solve_ms(patella, femur, Material(), repeats=2)
     assert "cast" not in vars(femur.ray_index("embree"))                   # the timing hook is removed again
+
+
+def test_alternating_row_times_the_solve_against_its_bare_cast():
+    patella, femur = flat_on_flat(1.0, depth_mm=0.5)
+    row = engines.alternating_row("flat", patella, femur, alternations=3, trimesh_repeats=1)
+    for name in ("solve_ms", "cast_ms", "work_us", "trimesh_ms"):
+        assert np.isfinite(row[name]) and row[name] > 0, name
+    assert row["solve/cast"] == pytest.approx(row["solve_ms"] / row["cast_ms"])
+    assert row["faces"] == patella.n_faces and row["area_mm2"] == pytest.approx(100.0)
+    assert "cast" not in vars(femur.ray_index("embree"))                   # the cached cast is removed again

@@ -1,5 +1,7 @@
 """Contact solve: analytic verification (sphere on layer, cylinder in groove, flat on flat), an
 independent ray tracer (trimesh), the stress laws, the real Lenhart knee and bad inputs."""
+import warnings
+
 import numpy as np
 import pytest
 import trimesh
@@ -430,3 +432,57 @@ def test_lenhart_native_pose_has_nothing_beyond_the_search(lenhart, rule, max_de
         res = solve(patella.transformed(_shift(T, dx=dx)), femur, Material(), hit_rule=rule,
                     max_depth_mm=max_depth)
         assert res.n_beyond_search == 0 and res.in_contact.sum() > 100
+
+
+def test_per_face_arrays_are_built_when_read_and_equal_the_springs(lenhart):
+    # solve keeps its sparse springs and builds each per-face array on first access (issue 29): the
+    # arrays, a pickled copy and a result built eagerly from them must all say the same
+    import dataclasses
+    import pickle
+
+    from pfdea.contact import ContactResult
+
+    patella, femur, T = lenhart
+    res = solve(patella.transformed(_shift(T, dx=-2.0)), femur, Material())
+    lazy = ("depth", "stress", "in_contact", "partner", "h", "over_thickness")
+    assert not set(lazy) & set(vars(res))                                  # nothing built yet
+    peak = res.peak_mpa                                                    # from the springs
+    copy = pickle.loads(pickle.dumps(res))
+    rows = np.flatnonzero(res.in_contact)
+    assert len(rows) > 500 and res.stress.max() == peak
+    assert set(lazy) & set(vars(res)) == {"in_contact", "stress"}            # only what was read
+    assert (res.depth[rows] > 0).all() and not res.depth[~res.in_contact].any()
+    assert (res.partner[rows] >= 0).all() and (res.partner[~res.in_contact] == -1).all()
+    np.testing.assert_array_equal(res.h[rows], patella.thickness[rows] + femur.thickness[res.partner[rows]])
+    np.testing.assert_array_equal(res.stress, Material().stress(res.depth, res.h))
+    np.testing.assert_array_equal(res.over_thickness, res.in_contact & (res.depth >= res.h))
+    eager = ContactResult(**{f.name: getattr(res, f.name) for f in dataclasses.fields(res) if f.init})
+    for name in lazy + ("beyond_search",):
+        np.testing.assert_array_equal(getattr(copy, name), getattr(res, name), err_msg=name)
+    for name in ("area_mm2", "force_n", "n_over_thickness", "n_beyond_search", "peak_mpa"):
+        assert getattr(eager, name) == getattr(res, name) == getattr(copy, name), name
+    with pytest.raises(AttributeError, match="no attribute 'not_a_field'"):
+        res.not_a_field  # noqa: B018
+
+
+def test_zero_contact_status_with_the_cached_tree_equals_a_fresh_tree(lenhart):
+    # a pose without springs is classified from the nearest femoral centre; the femur's tree is built
+    # once in its root frame (issue 29), also for a posed femur: the same answer as a tree of the posed centres
+    from scipy.spatial import cKDTree
+
+    patella, femur, T = lenhart
+    X = np.eye(4)
+    X[:3, :3] = trimesh.transformations.rotation_matrix(0.7, [1.0, 2.0, 3.0])[:3, :3]
+    X[:3, 3] = [5.0, -3.0, 12.0]
+    for dx, status in ((3.0, "separated"), (-40.0, "interpenetrating")):
+        for fem, pat in ((femur, patella.transformed(_shift(T, dx=dx))),
+                         (femur.transformed(X), patella.transformed(X @ _shift(T, dx=dx)))):
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", ContactWarning)
+                res = solve(pat, fem, Material())
+            distance, nearest = cKDTree(fem.centers).query(pat.centers, k=1)
+            i = int(np.argmin(distance))
+            behind = np.einsum("ij,ij->i", pat.centers - fem.centers[nearest], fem.normals[nearest]).min()
+            assert res.status == status and res.area_mm2 == 0.0
+            assert res.gap_mm == pytest.approx(distance[i] if status == "separated" else behind, abs=1e-9)
+    assert "center_tree" in femur._root.__dict__["_geometry"]

@@ -258,3 +258,32 @@ def test_result_totals_equal_the_recount_from_the_face_arrays(lenhart):
             assert getattr(again, name) == getattr(res, name), name
         np.testing.assert_array_equal(again.force_vector, res.force_vector)
         assert {f.name for f in dataclasses.fields(res)} <= set(vars(res))
+
+
+@needs_embree
+@pytest.mark.parametrize("facing", ["against_ray", None])
+def test_embree_hits_uncut_are_the_cut_hits_and_the_rays_beyond(lenhart, facing):
+    # solve asks for the hits uncut and without directions (issue 29) and makes the search cut in its
+    # spring rule: the cut hits must be exactly the uncut ones within max_t
+    from pfdea.contact import patella_rays
+
+    patella, femur, T = lenhart
+    index = femur.ray_index("embree")
+    for dx in (0.0, -4.0):                               # -4 mm: some first hits are back-facing
+        pose = T.copy()
+        pose[0, 3] += dx
+        posed = patella.transformed(pose)
+        rays = patella_rays(posed, femur)
+        origins, dirs = posed.centers, -posed.normals     # femur unposed: its root frame is the common one
+
+        def exact(rows):
+            return origins[rows], dirs[rows]
+
+        rows, t, face, d, nd = index.hits(rays, 20.0, exact, facing)
+        r2, t2, f2, d2, nd2 = index.hits(rays, 20.0, exact, facing, cut=False, directions=False)
+        keep = t2 <= 20.0
+        assert d2 is None and len(rows) > 200
+        for a, b in ((rows, r2[keep]), (t, t2[keep]), (face, f2[keep]), (nd, nd2[keep])):
+            np.testing.assert_array_equal(a, b)
+        np.testing.assert_array_equal(d, dirs[rows])
+        assert (np.isinf(t2[~keep]) | (t2[~keep] > 20.0)).all()

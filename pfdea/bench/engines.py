@@ -23,12 +23,23 @@ Printed in one run, so that every ratio compares timings of the same process on 
     depth query (:func:`pfdea.testing.trimesh_depth`);
 
   with the agreement of the two engines (largest depth difference, faces whose contact differs);
+* issue 29, the light and the loaded pose: the default solve against the bare cast of its rays timed
+  **alternately** (cast, solve, cast, solve...; medians of 300 alternations) at the Lenhart native
+  pose (261 contacting faces) and at a loaded pose (:func:`loaded_pose`: frame 167, 60 degrees, of
+  JAM's passive flexion pressed 2.39 mm into the trochlea, 2,399 of the 6,052 patellar faces in
+  contact), with the solve's own CPU work (the cast answered from a cache) and trimesh's intersector
+  at the loaded pose; and the same figures from apart to about 3,000 contacting faces
+  (:func:`contact_growth`);
 * frames per second of :func:`pfdea.contact.solve_trajectory` (per-frame and per-facet summaries
   included) over the 251 frames of OpenSim JAM's passive flexion of the same knee (its model's
-  kinematics, read with :mod:`pfdea.opensim`; a synthetic 251-frame path when that is unavailable).
+  kinematics, read with :mod:`pfdea.opensim`; a synthetic 251-frame path when that is unavailable),
+  and of the 101-frame smith2019 COMAK walking run (:func:`walking_run`, when :mod:`pfdea.jam` has
+  ``read_jam_h5`` and ``shipped_contact_model``).
 
 Targets (issue 10): Lenhart default ray <= 2 x the bare cast, >= 100 x faster than trimesh,
-<= 2 ms a pose; phantom at 0.25 mm <= 50 ms a pose; trajectory >= 300 frames a second.
+<= 2 ms a pose; phantom at 0.25 mm <= 50 ms a pose; trajectory >= 300 frames a second.  Issue 29: at
+the loaded pose the default solve <= 2 x the alternately timed bare cast and >= 100 x faster than
+trimesh.
 """
 from __future__ import annotations
 
@@ -46,7 +57,14 @@ from pfdea.contact import (
     solve_trajectory,
 )
 
-__all__ = ["run", "pose_row", "cast_in_solve_ms", "lenhart_trajectory", "phantom_case"]
+__all__ = ["run", "pose_row", "cast_in_solve_ms", "lenhart_trajectory", "phantom_case", "loaded_pose",
+           "alternating_row", "contact_growth", "walking_run", "LOADED_FRAME", "LOADED_FACES", "GROWTH_PRESSES"]
+
+#: The loaded pose of issue 29: frame 167 of JAM's passive flexion of the Lenhart knee (60 degrees) ...
+LOADED_FRAME = 167
+#: ... pressed along the femoral x (anterior-posterior) axis until this many patellar faces carry a spring
+#: (of 6,052; about 560 mm^2, the contact of loaded walking and stairs).
+LOADED_FACES = 2399
 
 
 def _median_ms(fn, repeats: int, warm_up: bool = True) -> float:
@@ -153,6 +171,122 @@ def lenhart_trajectory(patella):
         return T, f"synthetic press in and out ({type(err).__name__}: {err})"
 
 
+def _pressed(T, press_mm: float) -> np.ndarray:
+    """``T`` with the patella moved ``press_mm`` along the femoral -x axis (into the trochlea)."""
+    T = np.array(T, dtype=float)
+    T[0, 3] -= press_mm
+    return T
+
+
+def loaded_pose(patella, femur, n_faces: int = LOADED_FACES, frame: int = LOADED_FRAME):
+    """``(T_femur_patella, press_mm, faces)``: frame ``frame`` of JAM's passive flexion
+    (:func:`lenhart_trajectory`) pressed along the femoral -x axis until ``n_faces`` patellar faces
+    carry a spring (bisection on the press; ``faces`` is the count reached, ``n_faces`` when found).
+    With the defaults: 2.39 mm, 2,399 faces.
+    """
+    T0 = lenhart_trajectory(patella)[0][frame]
+
+    def count(press):
+        return int(solve(patella.transformed(_pressed(T0, press)), femur, Material()).in_contact.sum())
+
+    lo, hi = -5.0, 5.0
+    press, faces = hi, -1
+    for _ in range(40):
+        press = 0.5 * (lo + hi)
+        faces = count(press)
+        if faces == n_faces:
+            break
+        lo, hi = (press, hi) if faces < n_faces else (lo, press)
+    return _pressed(T0, press), float(press), faces
+
+
+def _work_us(patella, femur, material, repeats: int) -> float:
+    """Median thread CPU time (us) of :func:`solve` with the femur's Embree cast answered from a cache:
+    the solve's own per-face work, without the cast (CPU time: robust on a busy machine)."""
+    index = femur.ray_index("embree")
+    answer = index.cast(patella_rays(patella, femur))
+    index.cast = lambda rays32: answer       # an instance attribute, removed again below
+    try:
+        times = []
+        for _ in range(max(1, repeats) + 1):
+            t0 = time.thread_time_ns()
+            solve(patella, femur, material)
+            times.append(time.thread_time_ns() - t0)
+    finally:
+        del index.cast
+    return float(np.median(times[1:])) / 1e3
+
+
+def alternating_row(case, patella, femur, alternations: int = 200, trimesh_repeats: int = 0) -> dict:
+    """The default solve against the bare Embree cast of its rays, timed alternately (cast, solve,
+    cast, solve, ...: both meet the same thread and cache state, issue 10), one pose.
+
+    Returns
+    -------
+    dict
+        ``faces`` (contacting), ``area_mm2``, ``solve_ms`` and ``cast_ms`` (medians over
+        ``alternations``), ``solve/cast``, ``work_us`` (``_work_us``: the solve's own work, the
+        cast answered from a cache), and with ``trimesh_repeats`` trimesh's intersector answering
+        the same depth query (``trimesh_ms``, ``trimesh/solve``).
+    """
+    from trimesh.ray.ray_triangle import RayMeshIntersector
+
+    from pfdea.testing import trimesh_depth
+
+    material = Material()
+    res = solve(patella, femur, material)
+    times = _interleaved_ms({"solve": lambda: solve(patella, femur, material), "cast": _floor(patella, femur)},
+                            alternations, rounds=alternations)
+    row = {"case": case, "faces": int(res.in_contact.sum()), "area_mm2": res.area_mm2,
+           "solve_ms": times["solve"], "cast_ms": times["cast"], "solve/cast": times["solve"] / times["cast"],
+           "work_us": _work_us(patella, femur, material, alternations)}
+    if trimesh_repeats:
+        intersector = RayMeshIntersector(femur.surface)
+        row["trimesh_ms"] = _median_ms(lambda: trimesh_depth(intersector, patella, femur.normals), trimesh_repeats)
+        row["trimesh/solve"] = row["trimesh_ms"] / row["solve_ms"]
+    return row
+
+
+#: Presses (mm) of :func:`contact_growth`: from apart to about 3,000 contacting faces.
+GROWTH_PRESSES = (-3.0, -1.5, -0.75, 0.0, 0.5, 1.0, 1.5, 2.0, 2.4, 3.0, 4.0, 6.0)
+
+
+def contact_growth(patella, femur, presses=GROWTH_PRESSES, frame: int = LOADED_FRAME,
+                   alternations: int = 100) -> pd.DataFrame:
+    """How the solve's cost grows with the contact: :func:`alternating_row` at frame ``frame`` of the
+    passive flexion pressed by each of ``presses`` (mm; negative: pulled out), 0 to about 3,000 faces."""
+    T0 = lenhart_trajectory(patella)[0][frame]
+    rows = [alternating_row(f"press {press:+.2f} mm", patella.transformed(_pressed(T0, press)), femur, alternations)
+            for press in presses]
+    return pd.DataFrame(rows)
+
+
+def walking_run(repeats: int = 3):
+    """Frames per second of the 101-frame smith2019 COMAK walking run (JAM's own HDF5 output, its
+    contact model solved with :meth:`pfdea.jam.ContactModel.run`), or None when :mod:`pfdea.jam`
+    lacks ``read_jam_h5`` or ``shipped_contact_model``.  Best of ``repeats`` runs after a warm-up."""
+    try:
+        from pfdea import jam
+        from pfdea.datasets import data_path
+
+        read, shipped = jam.read_jam_h5, jam.shipped_contact_model
+    except (ImportError, AttributeError):
+        return None
+    walk = read(data_path("jam_resources", "smith2019_walking_0.h5"))
+    model = shipped("smith2019")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        model.run(walk.states.iloc[:3])
+        best, out = np.inf, None
+        for _ in range(max(1, repeats)):
+            t0 = time.perf_counter()
+            out = model.run(walk.states)
+            best = min(best, time.perf_counter() - t0)
+    return {"case": "smith2019 COMAK walking (JAM's HDF5, pfdea.jam.ContactModel.run)", "engine": "embree",
+            "frames": len(out), "seconds": best, "frames_per_s": len(out) / best,
+            "frames in contact": int((out.n_contact_faces > 0).sum()), "peak force_n": float(out.force_n.max())}
+
+
 def pose_row(case, patella, femur, repeats, trimesh_repeats) -> dict:
     """One row of the per-pose table: every method timed on ``patella`` (posed) against ``femur``.
 
@@ -222,8 +356,10 @@ def run(quick: bool = False) -> pd.DataFrame:
     Returns
     -------
     pandas.DataFrame
-        One row per case: the timings (ms), their ratios, the engines' agreement; then one row per
-        trajectory engine with ``frames``, ``seconds`` and ``frames_per_s``.
+        One row per case: the timings (ms), their ratios, the engines' agreement; the rows of the
+        light and loaded poses (:func:`alternating_row`) and of :func:`contact_growth`; then one row
+        per trajectory (each engine over the passive flexion, and the smith2019 walking run when
+        :mod:`pfdea.jam` reads it) with ``frames``, ``seconds`` and ``frames_per_s``.
     """
     from pfdea import raycast
     from pfdea.testing import lenhart_knee
@@ -248,6 +384,25 @@ def run(quick: bool = False) -> pd.DataFrame:
     shown["max|embree-exact| mm"] = table["max|embree-exact| mm"].map("{:.1e}".format)
     print(shown.to_string(index=False))
 
+    # issue 29: the light and the loaded pose against the bare cast timed alternately
+    patella, femur, T = lenhart_knee()
+    T_loaded, press, faces = loaded_pose(patella, femur)
+    alternations = 30 if quick else 300
+    loaded = [alternating_row("Lenhart native (light)", patella.transformed(T), femur, alternations),
+              alternating_row(f"JAM passive flexion frame {LOADED_FRAME} (60 deg) pressed {press:.2f} mm (loaded)",
+                              patella.transformed(T_loaded), femur, alternations, trimesh_repeats=1 if quick else 3)]
+    print()
+    print(f"Light and loaded pose (issue 29): default solve and the bare cast of its rays timed alternately (cast, "
+          f"solve, ...; medians of {alternations} alternations); work_us = the solve's CPU time with the cast "
+          f"answered from a cache; trimesh = trimesh.ray.ray_triangle, same depth query")
+    print(pd.DataFrame(loaded).round(3).to_string(index=False))
+    growth = contact_growth(patella, femur, alternations=20 if quick else 100,
+                            presses=(-1.5, 0.0, 2.4) if quick else GROWTH_PRESSES)
+    print()
+    print(f"Cost against contact size: frame {LOADED_FRAME} pressed in and out (medians of alternations)")
+    print(growth.round(3).to_string(index=False))
+    table = pd.concat([table, pd.DataFrame(loaded), growth], ignore_index=True)
+
     traj_rows = []
     patella, femur = lenhart_knee()[:2]
     poses, source = lenhart_trajectory(patella)
@@ -264,6 +419,9 @@ def run(quick: bool = False) -> pd.DataFrame:
                           "seconds": best.seconds, "frames_per_s": best.frames_per_second,
                           "frames in contact": int((best.frames.n_faces > 0).sum()),
                           "peak force_n": float(best.frames.force_n.max())})
+    walk = walking_run(1 if quick else 3)
+    if walk is not None:
+        traj_rows.append(walk)
     print()
     print("Whole trajectory, solve_trajectory with per-frame and per-facet summaries (best of runs)")
     print(pd.DataFrame(traj_rows).round(3).to_string(index=False))
