@@ -15,8 +15,8 @@ __version__ = "0.1.0"
 _SUBMODULES = (
     # the toolkit (flat)
     "arithmetic", "contact", "datasets", "errors", "facets", "frames", "layout", "mesh", "model", "paths", "provenance",
-    "outputs", "raycast", "registration", "sensor", "stats", "testing", "thickness", "opensim", "equilibrium",
-    "lesions", "imaging",
+    "outputs", "raycast", "registration", "sensor", "stats", "testing", "thickness", "opensim", "jam",
+    "equilibrium", "lesions", "imaging",
     # families: the study, the synthetic data, figures and reports, benchmarks; the command line
     "aims", "synth", "viz", "bench", "cli",
 )

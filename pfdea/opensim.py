@@ -1,8 +1,8 @@
-"""OpenSim files without OpenSim: storage tables, CustomJoint poses and the JAM contact check.
+"""OpenSim files without OpenSim: storage tables, models and CustomJoint poses.
 
 pfdea reads the files of an OpenSim / OpenSim JAM simulation directly, so that its contact model can
 run on the same knee, in the same motion, as the tool the field already uses, and be compared with
-it frame by frame:
+it frame by frame (:mod:`pfdea.jam`, which builds on this module):
 
 * :func:`read_storage` reads ``.sto`` / ``.mot`` tables (header up to ``endheader``, ``inDegrees``,
   either column style: ``/jointset/<joint>/<coord>/value`` or the plain ``pf_flex_r``), and
@@ -10,14 +10,11 @@ it frame by frame:
   body poses (JAM's ``input_transforms_file``, e.g. the dynamic-MRI poses shipped in
   ``pfdea/data/jam_dynamic_mri``).
 * :func:`read_model` reads the bodies, joints (CustomJoint, WeldJoint, PinJoint, SliderJoint), their
-  coordinates and offset frames, and the JAM contact meshes and contact forces of a ``.osim`` file
-  (XML, parsed with :mod:`xml.etree.ElementTree`; nothing in the file is evaluated).
+  coordinates and offset frames, and keeps the contact geometry and contact forces as
+  :class:`Component` records (XML, parsed with :mod:`xml.etree.ElementTree`; nothing in the file is
+  evaluated); :func:`pfdea.jam.contact_settings` interprets JAM's.
 * :func:`joint_transform` rebuilds ``T_parent_child`` (mm) of a joint from coordinate values, and
   :func:`body_transform` the transform between any two bodies linked by joints.
-* :class:`ContactModel` / :func:`compare_with_jam` pose the model's casting mesh on its target mesh
-  and solve the contact with :func:`pfdea.contact.solve` using the model's own settings, summarised
-  with JAM's definitions; :func:`compare_hit_rules` sets JAM's ray rule beside pfdea's default;
-  :func:`facet_labels` divides the patella into medial and lateral facets.
 
 OpenSim conventions used (OpenSim 4 ``CustomJoint`` / ``SpatialTransform``, Simbody's
 ``MobilizedBody::FunctionBased``): the joint maps child-frame points into the parent frame; of its
@@ -27,7 +24,8 @@ translations then move the child origin along the *parent* offset frame's axes. 
 parent and child offset frames (``PhysicalOffsetFrame``: a translation and body-fixed X-Y-Z Euler
 angles) are applied on either side: ``T_parentbody_childbody = T_pb_F X_FM(q) inv(T_cb_M)``.
 
-Units: OpenSim files are in SI (m, rad or deg, Pa); everything pfdea returns is in mm, MPa and N.
+Units: OpenSim files are in SI (m, rad or deg, Pa); everything pfdea returns is in mm, MPa and N
+(architecture: docs/architecture.md).
 
 Examples
 --------
@@ -43,7 +41,6 @@ from __future__ import annotations
 
 import math
 import re
-import time as _time
 import warnings
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
@@ -57,11 +54,8 @@ from pfdea import _checks
 from pfdea.errors import InputError, PfdeaWarning
 
 __all__ = [
-    "JAM_QUANTITIES",
     "BodyTransforms",
-    "ContactMeshSettings",
-    "ContactModel",
-    "ContactSettings",
+    "Component",
     "Coordinate",
     "Joint",
     "OffsetFrame",
@@ -69,25 +63,14 @@ __all__ = [
     "StorageWarning",
     "TransformAxis",
     "body_transform",
-    "compare_hit_rules",
-    "compare_with_jam",
-    "contact_settings",
     "coordinate_values",
-    "facet_labels",
     "joint_transform",
     "read_body_transforms",
     "read_model",
     "read_storage",
-    "relative_errors",
 ]
 
-#: pfdea column -> JAM column of :func:`compare_with_jam` (the four quantities compared).
-JAM_QUANTITIES = {"area_mm2": "jam_area_mm2", "force_n": "jam_force_n", "mean_mpa": "jam_mean_mpa",
-                  "max_mpa": "jam_max_mpa"}
-
 _M_TO_MM = 1000.0
-_PA_TO_MPA = 1e-6
-_M2_TO_MM2 = 1e6
 
 # ================================================================================================
 # storage files (.sto / .mot)
@@ -463,7 +446,7 @@ def read_body_transforms(path, units: str = "m", tol: float = 1e-5, orthonormali
         ``False`` (default): the rotations are returned as written.  ``True``: after the check, each
         rotation is replaced by the nearest rotation (SVD), so that the poses, and products of them
         (:meth:`BodyTransforms.relative`), pass pfdea's 1e-6 rigidity checks (e.g.
-        :meth:`ContactModel.solve` with ``T=``); ``orthonormality`` still reports the file's values.
+        :meth:`pfdea.jam.ContactModel.solve` with ``T=``); ``orthonormality`` still reports the file's values.
 
     Returns
     -------
@@ -728,75 +711,17 @@ class Joint:
 
 
 @dataclass(frozen=True)
-class ContactMeshSettings:
-    """A JAM ``Smith2018ContactMesh``: the mesh file, where it sits and its material (mm, MPa)."""
+class Component:
+    """A model component pfdea reads but does not interpret here: its XML type, name and properties.
 
-    name: str
-    body: str
-    mesh_file: str
-    location_mm: np.ndarray
-    orientation_rad: np.ndarray
-    scale_factors: np.ndarray
-    elastic_modulus_mpa: float
-    poissons_ratio: float
-    thickness_mm: float
-    use_variable_thickness: bool
-    mesh_back_file: str
-    min_thickness_mm: float
-    max_thickness_mm: float
-
-    @property
-    def T_body_mesh(self) -> np.ndarray:
-        """Pose of the mesh file's coordinates in its body frame (mm)."""
-        T = np.eye(4)
-        T[:3, :3] = _body_xyz(self.orientation_rad)
-        T[:3, 3] = self.location_mm
-        return T
-
-
-@dataclass(frozen=True)
-class ContactSettings:
-    """A JAM ``Smith2018ArticularContactForce`` with its two meshes resolved (mm, MPa).
-
-    ``E_mpa``, ``nu`` and ``h_mm`` are the lumped values JAM uses (mean modulus, mean Poisson's
-    ratio, summed thickness); ``material`` is the equivalent :class:`pfdea.contact.Material`.
+    ``properties`` maps each child element that holds text (a property such as ``<mesh_file>`` or
+    ``<elastic_modulus>``) to its stripped text, as written in the file (SI units).  Contact
+    geometry and contact forces are kept this way; :mod:`pfdea.jam` turns JAM's into settings.
     """
 
+    kind: str
     name: str
-    casting: ContactMeshSettings
-    target: ContactMeshSettings
-    min_proximity_mm: float
-    max_proximity_mm: float
-    formulation: str
-    lumped: bool
-    applies_force: bool
-
-    @property
-    def E_mpa(self) -> float:
-        return 0.5 * (self.casting.elastic_modulus_mpa + self.target.elastic_modulus_mpa)
-
-    @property
-    def nu(self) -> float:
-        return 0.5 * (self.casting.poissons_ratio + self.target.poissons_ratio)
-
-    @property
-    def h_mm(self) -> float:
-        return self.casting.thickness_mm + self.target.thickness_mm
-
-    @property
-    def material(self):
-        from pfdea.contact import Material
-
-        return Material(E=self.E_mpa, nu=self.nu, law="linear" if self.formulation == "linear" else "log")
-
-    def as_dict(self) -> dict:
-        """Plain settings (for provenance records and printed tables)."""
-        return {"force": self.name, "casting_mesh": self.casting.mesh_file, "casting_body": self.casting.body,
-                "target_mesh": self.target.mesh_file, "target_body": self.target.body,
-                "E_mpa": self.E_mpa, "nu": self.nu, "h_casting_mm": self.casting.thickness_mm,
-                "h_target_mm": self.target.thickness_mm, "min_proximity_mm": self.min_proximity_mm,
-                "max_proximity_mm": self.max_proximity_mm, "formulation": self.formulation,
-                "lumped": self.lumped}
+    properties: Mapping = field(repr=False)
 
 
 @dataclass(frozen=True)
@@ -808,7 +733,7 @@ class OsimModel:
     bodies: tuple
     joints: dict
     coordinates: dict
-    contact_meshes: dict
+    contact_meshes: dict = field(repr=False)
     contact_forces: dict = field(repr=False)
 
     def joint_of_body(self, body: str) -> Joint | None:
@@ -889,13 +814,26 @@ def _socket_body(ref: str, frames: dict, where: str, depth: int = 0) -> tuple[st
                      f"of this joint; pfdea.opensim does not resolve other frame paths")
 
 
+def _is_contact_force(tag: str) -> bool:
+    """Is a ForceSet entry a contact force (JAM's or another formulation)?"""
+    return "Contact" in tag or tag in ("ElasticFoundationForce", "HuntCrossleyForce")
+
+
+def _component(elem) -> Component:
+    props = {child.tag: (child.text or "").strip() for child in elem if len(child) == 0}
+    return Component(kind=elem.tag, name=elem.get("name") or "", properties=props)
+
+
 def read_model(path) -> OsimModel:
-    """Read the bodies, joints, coordinates and JAM contact definitions of an OpenSim ``.osim`` file.
+    """Read the bodies, joints, coordinates and contact definitions of an OpenSim ``.osim`` file.
 
     Parsed with :mod:`xml.etree.ElementTree`; nothing in the file is evaluated or executed.  Joints
     of any type are listed; their offset frames and (CustomJoint) ``SpatialTransform`` axes and
     functions are read now, and an unsupported function type is reported only when a transform
-    needs it (:func:`joint_transform`).  Lengths are converted to mm, moduli to MPa.
+    needs it (:func:`joint_transform`).  Lengths are converted to mm.  Contact geometry (every
+    ``ContactGeometrySet`` entry) and contact forces (``ForceSet`` entries whose type names a
+    contact, e.g. ``Smith2018ArticularContactForce``) are kept as :class:`Component` records in
+    ``contact_meshes`` / ``contact_forces``; :func:`pfdea.jam.contact_settings` reads JAM's.
 
     Parameters
     ----------
@@ -909,7 +847,7 @@ def read_model(path) -> OsimModel:
     ------
     InputError
         Missing or unparsable file, no ``<Model>``, a joint whose socket frames cannot be resolved,
-        malformed numbers, a contact force whose meshes are not in the ``ContactGeometrySet``.
+        malformed numbers.
 
     Examples
     --------
@@ -1005,55 +943,9 @@ def read_model(path) -> OsimModel:
                                        locked=_bool(c.findtext("locked"), f"{cwhere} locked"),
                                        clamped=_bool(c.findtext("clamped"), f"{cwhere} clamped"))
 
-    meshes: dict[str, ContactMeshSettings] = {}
-    for elem in _objects(model_elem, "ContactGeometrySet"):
-        if elem.tag != "Smith2018ContactMesh":
-            continue
-        name = elem.get("name")
-        where = f"{where_model}: contact mesh {name!r}"
-        frame = (elem.findtext("socket_frame") or "").strip()
-        if not (frame.startswith("/bodyset/") and frame.count("/") == 2) and frame != "/ground":
-            raise InputError(f"{where}: socket_frame {frame!r} is not a body; pfdea.opensim needs contact meshes "
-                             f"attached to a body (/bodyset/<name>)")
-        meshes[name] = ContactMeshSettings(
-            name=name, body="ground" if frame == "/ground" else frame.split("/")[2],
-            mesh_file=(elem.findtext("mesh_file") or "").strip(),
-            location_mm=_M_TO_MM * _vec3(elem, "location", where, (0, 0, 0)),
-            orientation_rad=_vec3(elem, "orientation", where, (0, 0, 0)),
-            scale_factors=_vec3(elem, "scale_factors", where, (1, 1, 1)),
-            elastic_modulus_mpa=_PA_TO_MPA * _number(elem, "elastic_modulus", where),
-            poissons_ratio=_number(elem, "poissons_ratio", where),
-            thickness_mm=_M_TO_MM * _number(elem, "thickness", where),
-            use_variable_thickness=_bool(elem.findtext("use_variable_thickness"), f"{where} use_variable_thickness"),
-            mesh_back_file=(elem.findtext("mesh_back_file") or "").strip(),
-            min_thickness_mm=_M_TO_MM * _number(elem, "min_thickness", where, 0.0),
-            max_thickness_mm=_M_TO_MM * _number(elem, "max_thickness", where, 0.0))
-
-    forces: dict[str, ContactSettings] = {}
-    for elem in _objects(model_elem, "ForceSet"):
-        if elem.tag != "Smith2018ArticularContactForce":
-            continue
-        name = elem.get("name")
-        where = f"{where_model}: contact force {name!r}"
-        refs = {}
-        for role in ("casting", "target"):
-            ref = (elem.findtext(f"socket_{role}_mesh") or "").strip()
-            key = ref.split("/")[-1]
-            if not ref.startswith("/contactgeometryset/") or key not in meshes:
-                raise InputError(f"{where}: socket_{role}_mesh {ref!r} is not a Smith2018ContactMesh of the "
-                                 f"ContactGeometrySet")
-            refs[role] = meshes[key]
-        formulation = (elem.findtext("elastic_foundation_formulation") or "linear").strip().lower()
-        if formulation not in ("linear", "nonlinear"):
-            raise InputError(f"{where}: elastic_foundation_formulation={formulation!r}; expected linear/nonlinear")
-        applies = elem.findtext("appliesForce")
-        forces[name] = ContactSettings(
-            name=name, casting=refs["casting"], target=refs["target"],
-            min_proximity_mm=_M_TO_MM * _number(elem, "min_proximity", where, 0.0),
-            max_proximity_mm=_M_TO_MM * _number(elem, "max_proximity", where, 0.01),
-            formulation=formulation,
-            lumped=_bool(elem.findtext("use_lumped_contact_model") or "true", f"{where} use_lumped_contact_model"),
-            applies_force=_bool(applies, f"{where} appliesForce") if applies is not None else True)
+    meshes = {elem.get("name"): _component(elem) for elem in _objects(model_elem, "ContactGeometrySet")}
+    forces = {elem.get("name"): _component(elem) for elem in _objects(model_elem, "ForceSet")
+              if _is_contact_force(elem.tag)}
     return OsimModel(path=str(path), name=model_elem.get("name") or "", bodies=bodies, joints=joints,
                      coordinates=coords, contact_meshes=meshes, contact_forces=forces)
 
@@ -1065,24 +957,6 @@ def _as_model(model) -> OsimModel:
         return read_model(model)
     raise InputError(f"model: expected an OsimModel (read_model) or a path to a .osim file, "
                      f"got {type(model).__name__}")
-
-
-def contact_settings(model, force: str = "pf_contact") -> ContactSettings:
-    """The JAM contact settings of one ``Smith2018ArticularContactForce`` of the model.
-
-    Examples
-    --------
-    >>> from pfdea.opensim import contact_settings
-    >>> from pfdea.paths import knee_geometry_dir
-    >>> s = contact_settings(knee_geometry_dir() / "lenhart2015.osim", "pf_contact")
-    >>> s.casting.mesh_file, s.E_mpa, s.nu, s.h_mm, s.max_proximity_mm
-    ('lenhart2015-R-patella-cartilage.stl', 10.0, 0.45, 6.0, 20.0)
-    """
-    model = _as_model(model)
-    if force not in model.contact_forces:
-        raise InputError(f"{model.path}: no Smith2018ArticularContactForce named {force!r}; the model has "
-                         f"{sorted(model.contact_forces)}")
-    return model.contact_forces[force]
 
 
 # ================================================================================================
@@ -1299,481 +1173,3 @@ def body_transform(model, to_body: str, from_body: str, coords=None, in_degrees:
     T_lca_from = down(up_from, bodies_from)
     T_lca_to = down(up_to, bodies_to)
     return _invert(T_lca_to) @ T_lca_from
-
-
-# ================================================================================================
-# contact: the model's casting mesh on its target mesh, solved by pfdea.contact
-# ================================================================================================
-def _load_mesh(settings: ContactMeshSettings, geometry: Path):
-    from pfdea.mesh import load
-
-    path = geometry / settings.mesh_file
-    if not path.is_file():
-        raise InputError(f"{geometry}: the model's mesh file {settings.mesh_file!r} (contact mesh "
-                         f"{settings.name!r}) is not in this folder")
-    mesh, report = load(path, units="m", return_report=True)
-    if report.n_degenerate_faces_removed:
-        raise InputError(f"{path}: {report.n_degenerate_faces_removed} degenerate faces; JAM keeps them, so the "
-                         f"faces would no longer align with JAM's triangles; clean the mesh in both")
-    import trimesh
-
-    T = settings.T_body_mesh
-    vertices = (np.asarray(mesh.vertices) * settings.scale_factors) @ T[:3, :3].T + T[:3, 3]
-    return trimesh.Trimesh(vertices, np.asarray(mesh.faces), process=False), path
-
-
-class ContactModel:
-    """A model's JAM contact pair, ready to solve with pfdea (meshes loaded once).
-
-    Parameters
-    ----------
-    model : OsimModel or path
-    geometry : path
-        Folder holding the mesh files the model names.
-    force : str
-        The ``Smith2018ArticularContactForce`` to reproduce (default ``"pf_contact"``).
-
-    Attributes
-    ----------
-    settings : ContactSettings
-    casting, target : pfdea.contact.Cartilage
-        The casting (springs, e.g. patella) and target (e.g. femur) surfaces in their body frames
-        (mm), each with the mesh's uniform thickness.
-    material : pfdea.contact.Material
-        JAM's lumped material (mean E and nu; linear law, or the log law for "nonlinear").
-    mesh_paths : dict
-        ``{"casting": path, "target": path}`` of the files read.
-
-    Notes
-    -----
-    Refused (``InputError``), because pfdea would not compute what JAM computes:
-    ``use_variable_thickness`` (JAM's own thickness rule from ``mesh_back_file``), and a
-    non-lumped model whose two meshes have different materials, and ``min_proximity > 0``.  JAM's
-    pressure is zero for a proximity <= 0, so ``min_proximity <= 0`` changes no pressure; springs
-    are searched up to ``max_proximity`` (``max_depth_mm`` of :func:`pfdea.contact.solve`).
-    """
-
-    def __init__(self, model, geometry, force: str = "pf_contact"):
-        from pfdea.contact import Cartilage
-
-        self.model = _as_model(model)
-        self.settings = contact_settings(self.model, force)
-        s = self.settings
-        geometry = Path(geometry)
-        if not geometry.is_dir():
-            raise InputError(f"geometry: {geometry} is not a folder")
-        for mesh in (s.casting, s.target):
-            if mesh.use_variable_thickness:
-                raise InputError(f"{self.model.path}: contact mesh {mesh.name!r} uses variable thickness "
-                                 f"(from {mesh.mesh_back_file!r}); pfdea.opensim reproduces uniform thickness only")
-            if not mesh.thickness_mm > 0:
-                raise InputError(f"{self.model.path}: contact mesh {mesh.name!r} thickness must be > 0")
-        if not s.lumped and (s.casting.elastic_modulus_mpa != s.target.elastic_modulus_mpa
-                             or s.casting.poissons_ratio != s.target.poissons_ratio):
-            raise InputError(f"{self.model.path}: contact force {s.name!r} is not lumped and its meshes have "
-                             f"different materials; pfdea's single-material springs cannot reproduce that")
-        if s.min_proximity_mm > 0:
-            raise InputError(f"{self.model.path}: contact force {s.name!r} has min_proximity "
-                             f"{s.min_proximity_mm / _M_TO_MM:g} m > 0; pfdea.opensim reproduces min_proximity <= 0 "
-                             f"only (JAM's pressure is zero for proximity <= 0 either way)")
-        if not s.max_proximity_mm > 0:
-            raise InputError(f"{self.model.path}: contact force {s.name!r}: max_proximity must be > 0")
-        self.material = s.material
-        cast, cast_path = _load_mesh(s.casting, geometry)
-        targ, targ_path = _load_mesh(s.target, geometry)
-        self.casting = Cartilage(cast, np.full(len(cast.faces), s.casting.thickness_mm), name=s.casting.name)
-        self.target = Cartilage(targ, np.full(len(targ.faces), s.target.thickness_mm), name=s.target.name)
-        self.mesh_paths = {"casting": cast_path, "target": targ_path}
-
-    def pose(self, coords, in_degrees: bool | None = None) -> np.ndarray:
-        """``T_target_casting`` (mm): the casting body in the target body's frame (see :func:`body_transform`)."""
-        return body_transform(self.model, self.settings.target.body, self.settings.casting.body, coords, in_degrees)
-
-    def solve(self, coords=None, hit_rule: str = "first", T=None, in_degrees: bool | None = None,
-              engine: str | None = None):
-        """:class:`pfdea.contact.ContactResult` of one pose, in the target body's frame.
-
-        ``coords`` is one row of coordinate values (or pass ``T = T_target_casting`` directly);
-        ``hit_rule="first"`` is JAM's rule (the first hit along the ray), ``"facing"`` pfdea's
-        default; ``engine`` the ray engine (see :func:`pfdea.contact.solve`).
-        """
-        from pfdea.contact import solve
-
-        if T is None:
-            if isinstance(coords, pd.DataFrame):
-                raise InputError("ContactModel.solve: coords is a table; pass one row (table.iloc[i]) or use run()")
-            T = self.pose(coords, in_degrees)
-        return solve(self.casting.transformed(T), self.target, self.material, method="ray",
-                     max_depth_mm=self.settings.max_proximity_mm, hit_rule=hit_rule, engine=engine)
-
-    def frame_stats(self, result) -> dict:
-        """JAM's summary of one result: area, force magnitude, plain mean and max pressure, COP.
-
-        JAM's definitions (OpenSim JAM ``Smith2018ArticularContactForce``): contact area = summed
-        area of the casting triangles with pressure > 0; mean pressure = plain mean over those
-        triangles (not area weighted); force = magnitude of ``sum(p A (-n_casting))``; centre of
-        pressure = ``sum(p A c) / sum(p A)`` in the casting mesh's frame.  Also pfdea's
-        area-weighted mean (``sum(p A) / sum(A)``).  Without contact: area, force, means and max
-        are 0, the centre of pressure NaN (it does not exist).
-        """
-        p = result.stress
-        on = p > 0
-        A = result.areas
-        load = p * A
-        total = float(load.sum())
-        force = np.linalg.norm(-(load[:, None] * result.normals).sum(axis=0))
-        centres = self.casting.centers  # unposed: the casting body frame
-        T_mesh_body = _invert(self.settings.casting.T_body_mesh)
-        centres = centres @ T_mesh_body[:3, :3].T + T_mesh_body[:3, 3]
-        cop = (load @ centres) / total if total > 0 else np.full(3, np.nan)
-        area = float(A[on].sum())
-        return {"area_mm2": area, "force_n": float(force),
-                "mean_mpa": float(p[on].mean()) if on.any() else 0.0,
-                "max_mpa": float(p.max(initial=0.0)),
-                "mean_area_weighted_mpa": total / area if area > 0 else 0.0,
-                "force_sum_n": total, "n_contact_faces": int(on.sum()),
-                "n_over_thickness": int(result.n_over_thickness),
-                "cop_x_mm": float(cop[0]), "cop_y_mm": float(cop[1]), "cop_z_mm": float(cop[2])}
-
-    def run(self, states, hit_rule: str = "first", in_degrees: bool | None = None, facets=None,
-            frames=None, engine: str | None = None) -> pd.DataFrame:
-        """Solve every row of a states / coordinates table: one row of :meth:`frame_stats` per frame.
-
-        All frames go through :func:`pfdea.contact.solve_trajectory` in one call (each frame gives
-        what :meth:`solve` gives; the columns have :meth:`frame_stats`'s definitions).
-
-        Parameters
-        ----------
-        states : pandas.DataFrame or path
-            A table from :func:`read_storage` (either column style, degrees or radians as its
-            header says) with a ``time`` column.
-        hit_rule : {"first", "facing"}
-        in_degrees : bool, optional
-            Override the storage's ``inDegrees``.
-        facets : (n_casting_faces,) array of "medial"/"lateral", optional
-            Add per-facet columns (``lateral_area_mm2``, ``lateral_mean_mpa``, ``lateral_peak_mpa``,
-            ``lateral_force_n`` (sum of p A), ``lateral_cop_x_mm``.., and the same for ``medial``),
-            as :func:`pfdea.facets.summarize` defines them; centres of pressure in the casting mesh
-            frame, NaN where the facet carries no load.
-        frames : array of int, optional
-            Row positions to solve (default all).
-        engine : {"embree", "exact"}, optional
-            Ray engine of :func:`pfdea.contact.solve` (default: its default).
-
-        Returns
-        -------
-        pandas.DataFrame
-            ``frame``, ``time`` and the :meth:`frame_stats` columns; ``attrs["settings"]`` holds
-            the contact settings, ``attrs["seconds"]`` the run time, ``attrs["warnings"]`` the
-            states table's warnings (:class:`StorageWarning`) and the trajectory's (e.g. springs
-            deeper than ``max_proximity``).
-        """
-        table = read_storage(states) if isinstance(states, (str, Path)) else states
-        if not isinstance(table, pd.DataFrame):
-            raise InputError(f"states: expected a DataFrame from read_storage or a path, got {type(table).__name__}")
-        if "time" not in table.columns:
-            raise InputError(f"{table.attrs.get('path', 'states')}: no 'time' column")
-        rows = np.arange(len(table)) if frames is None else np.asarray(frames, dtype=int)
-        if len(rows) and (rows.min() < 0 or rows.max() >= len(table)):
-            raise InputError(f"frames: positions must lie in 0..{len(table) - 1}")
-        if facets is not None:
-            facets = np.asarray(facets)
-            if facets.shape != (self.casting.n_faces,):
-                raise InputError(f"facets: shape {facets.shape}, expected ({self.casting.n_faces},)")
-        from pfdea.contact import solve_trajectory
-
-        t0 = _time.perf_counter()
-        Ts = np.asarray(self.pose(table.iloc[rows], in_degrees)).reshape(len(rows), 4, 4)
-        traj = solve_trajectory(self.casting, self.target, self.material, Ts, labels=facets, progress=False,
-                                method="ray", max_depth_mm=self.settings.max_proximity_mm, hit_rule=hit_rule,
-                                engine=engine)
-        f = traj.frames
-        T_mesh_body = _invert(self.settings.casting.T_body_mesh)
-
-        def in_casting_mesh(cop, force):
-            """Centres of pressure from the target body frame to the casting mesh frame; NaN without load."""
-            R, t = Ts[:, :3, :3], Ts[:, :3, 3]
-            local = np.einsum("kji,kj->ki", R, cop - t)          # R^T (c - t): casting body frame
-            local = local @ T_mesh_body[:3, :3].T + T_mesh_body[:3, 3]
-            return np.where((force > 0)[:, None], local, np.nan)
-
-        force_vec = f[["force_x_n", "force_y_n", "force_z_n"]].to_numpy()
-        area = f["area_mm2"].to_numpy()
-        force_sum = f["force_n"].to_numpy()
-        cop = in_casting_mesh(f[["cop_x", "cop_y", "cop_z"]].to_numpy(), force_sum)
-        df = pd.DataFrame({
-            "frame": rows.astype(int), "time": table["time"].to_numpy(dtype=float)[rows],
-            "area_mm2": area, "force_n": np.linalg.norm(force_vec, axis=1), "mean_mpa": f["mean_mpa"].to_numpy(),
-            "max_mpa": f["peak_mpa"].to_numpy(),
-            "mean_area_weighted_mpa": np.divide(force_sum, area, out=np.zeros_like(area), where=area > 0),
-            "force_sum_n": force_sum, "n_contact_faces": f["n_faces"].to_numpy(dtype=int),
-            "n_over_thickness": f["n_over_thickness"].to_numpy(dtype=int),
-            "cop_x_mm": cop[:, 0], "cop_y_mm": cop[:, 1], "cop_z_mm": cop[:, 2]})
-        if facets is not None:
-            for facet in ("lateral", "medial"):
-                part = traj.facets[traj.facets["facet"] == facet].sort_values("frame")
-                fcop = in_casting_mesh(part[["cop_x", "cop_y", "cop_z"]].to_numpy(), part["force_n"].to_numpy())
-                df[f"{facet}_area_mm2"] = part["area_mm2"].to_numpy()
-                df[f"{facet}_mean_mpa"] = part["mean_mpa"].to_numpy()
-                df[f"{facet}_peak_mpa"] = part["peak_mpa"].to_numpy()
-                df[f"{facet}_force_n"] = part["force_n"].to_numpy()
-                for k, axis in enumerate("xyz"):
-                    df[f"{facet}_cop_{axis}_mm"] = fcop[:, k]
-        df.attrs.update({"settings": self.settings.as_dict(), "hit_rule": hit_rule, "engine": traj.engine,
-                         "seconds": _time.perf_counter() - t0, "states": table.attrs.get("path"),
-                         "model": self.model.path, "meshes": {k: str(v) for k, v in self.mesh_paths.items()},
-                         "warnings": list(table.attrs.get("warnings", [])) + list(traj.warnings)})
-        return df
-
-
-def compare_hit_rules(model: ContactModel, states, frames=None, in_degrees: bool | None = None,
-                      max_normal_dot: float | None = None) -> tuple[pd.DataFrame, pd.DataFrame]:
-    """JAM's hit rule (``"first"``) against pfdea's default (``"facing"``), frame by frame and face by face.
-
-    Parameters
-    ----------
-    model : ContactModel
-    states : pandas.DataFrame or path
-        Coordinates table (:func:`read_storage`).
-    frames : array of int, optional
-        Row positions (default all).
-    in_degrees : bool, optional
-        Override the storage's ``inDegrees``.
-    max_normal_dot : float, optional
-        The facing rule's threshold (default :data:`pfdea.contact.SEED_THRESHOLD`, -0.7).
-
-    Returns
-    -------
-    per_frame : pandas.DataFrame
-        ``frame``, ``time``, area and force (``force_n``: magnitude of the force vector) of both
-        rules (``*_first``, ``*_facing``), their differences (``d_area_mm2``, ``d_force_n`` = first
-        - facing) and the counts of differing faces by reason.
-    per_face : pandas.DataFrame
-        One row per (frame, casting face) whose spring differs: ``frame``, ``face``,
-        ``depth_first_mm``, ``depth_facing_mm`` (0 = no spring), ``n_dot`` (``n_casting . n_target``
-        at the first hit) and ``reason``: ``"grazing"`` (the first hit faces the casting face but
-        at ``n_dot >= max_normal_dot``, refused by the facing rule), ``"back-facing"`` (the first
-        hit is a triangle seen from behind, ``n_dot >= 0``: the facing rule passes through it),
-        or ``"other"``.
-
-    Examples
-    --------
-    >>> from pfdea.opensim import ContactModel, compare_hit_rules, read_storage
-    >>> from pfdea.paths import knee_geometry_dir
-    >>> d = knee_geometry_dir()
-    >>> cm = ContactModel(d / "lenhart2015.osim", d)
-    >>> per_frame, per_face = compare_hit_rules(cm, read_storage(d / "passive_flexion_states.sto"), frames=[0])
-    >>> int(per_frame["n_faces_differ"].iloc[0]), len(per_face)
-    (0, 0)
-    """
-    from pfdea.contact import SEED_THRESHOLD, solve
-
-    if not isinstance(model, ContactModel):
-        raise InputError(f"model: expected a ContactModel, got {type(model).__name__}")
-    threshold = SEED_THRESHOLD if max_normal_dot is None else float(max_normal_dot)
-    table = read_storage(states) if isinstance(states, (str, Path)) else states
-    rows = np.arange(len(table)) if frames is None else np.asarray(frames, dtype=int)
-    Ts = model.pose(table.iloc[rows], in_degrees)
-    target_normals = model.target.normals
-    per_frame, per_face = [], []
-    for i, T in zip(rows, Ts):
-        first = model.solve(T=T, hit_rule="first")
-        facing = solve(model.casting.transformed(T), model.target, model.material, method="ray",
-                       max_depth_mm=model.settings.max_proximity_mm, max_normal_dot=threshold, hit_rule="facing")
-        differ = np.flatnonzero((first.in_contact != facing.in_contact) | (first.partner != facing.partner)
-                                | (np.abs(first.depth - facing.depth) > 1e-9))
-        n_dot = np.full(len(differ), np.nan)
-        hit = first.partner[differ] >= 0
-        n_dot[hit] = np.einsum("ij,ij->i", first.normals[differ[hit]], target_normals[first.partner[differ[hit]]])
-        reason = np.where(n_dot >= 0, "back-facing", np.where(n_dot >= threshold, "grazing", "other"))
-        sa, sb = model.frame_stats(first), model.frame_stats(facing)
-        per_frame.append({"frame": int(i), "time": float(table["time"].iloc[i]),
-                          "area_mm2_first": sa["area_mm2"], "area_mm2_facing": sb["area_mm2"],
-                          "force_n_first": sa["force_n"], "force_n_facing": sb["force_n"],
-                          "d_area_mm2": sa["area_mm2"] - sb["area_mm2"], "d_force_n": sa["force_n"] - sb["force_n"],
-                          "n_faces_differ": len(differ), "n_grazing": int((reason == "grazing").sum()),
-                          "n_back_facing": int((reason == "back-facing").sum()),
-                          "n_other": int((reason == "other").sum())})
-        for k, face in enumerate(differ):
-            per_face.append({"frame": int(i), "face": int(face), "depth_first_mm": float(first.depth[face]),
-                             "depth_facing_mm": float(facing.depth[face]), "n_dot": float(n_dot[k]),
-                             "reason": str(reason[k])})
-    columns = ["frame", "face", "depth_first_mm", "depth_facing_mm", "n_dot", "reason"]
-    return pd.DataFrame(per_frame), pd.DataFrame(per_face, columns=columns)
-
-
-def facet_labels(model: ContactModel, side: str | None = None) -> np.ndarray:
-    """Medial / lateral label of each casting (patellar) face, from the OpenSim body axes.
-
-    The four landmarks of :func:`pfdea.facets.patellar_frame` are taken as the extreme vertices of
-    the unposed patellar articular surface along the OpenSim body axes (Y superior, Z to the
-    subject's right: lateral for a right knee): superior = max Y, inferior = min Y, and
-    lateral / medial = max / min Z (right knee) or min / max Z (left knee); the division plane
-    is then the seed's (App. B.1.3).  This is a reproducible stand-in for landmarks picked by
-    hand.
-
-    Parameters
-    ----------
-    model : ContactModel
-    side : {"R", "L"}, optional
-        Default from the casting body's name (``*_r`` / ``*_l``).
-
-    Examples
-    --------
-    >>> from pfdea.opensim import ContactModel, facet_labels
-    >>> from pfdea.paths import knee_geometry_dir
-    >>> d = knee_geometry_dir()
-    >>> labels = facet_labels(ContactModel(d / "lenhart2015.osim", d))
-    >>> sorted(set(labels.tolist())), len(labels)
-    (['lateral', 'medial'], 6052)
-    """
-    from pfdea.facets import label_facets, patellar_frame
-
-    if not isinstance(model, ContactModel):
-        raise InputError(f"model: expected a ContactModel, got {type(model).__name__}")
-    body = model.settings.casting.body
-    if side is None:
-        if body.lower().endswith("_r"):
-            side = "R"
-        elif body.lower().endswith("_l"):
-            side = "L"
-        else:
-            raise InputError(f"facet_labels: cannot tell the side from body {body!r}; pass side='R' or 'L'")
-    v = np.asarray(model.casting.surface.vertices)
-    sup, inf = v[np.argmax(v[:, 1])], v[np.argmin(v[:, 1])]
-    right, left = v[np.argmax(v[:, 2])], v[np.argmin(v[:, 2])]
-    lat, med = (right, left) if side == "R" else (left, right)
-    frame = patellar_frame(sup, inf, med, lat, side=side)
-    return label_facets(model.casting, frame, side=side)
-
-
-def _jam_columns(forces: pd.DataFrame, force: str) -> dict:
-    """JAM output column names of one contact force (``<force>.casting.total.*`` or ``<force>.casting.*``)."""
-    source = forces.attrs.get("path", "forces")
-    wanted = ("contact_area", "mean_pressure", "max_pressure", "contact_force_x", "contact_force_y",
-              "contact_force_z", "center_of_pressure_x", "center_of_pressure_y", "center_of_pressure_z")
-    for prefix in (f"{force}.casting.total.", f"{force}.casting."):
-        if all(prefix + w in forces.columns for w in wanted[:6]):
-            return {w: prefix + w for w in wanted if prefix + w in forces.columns}
-    raise InputError(f"{source}: no JAM contact outputs of {force!r} (expected columns such as "
-                     f"{force}.casting.total.contact_area, .mean_pressure, .max_pressure, .contact_force_x/y/z)")
-
-
-def compare_with_jam(states, forces, model, geometry, force: str = "pf_contact",
-                     hit_rule: str = "first", engine: str | None = None) -> pd.DataFrame:
-    """pfdea's contact on every frame of a JAM forward simulation, beside JAM's own outputs.
-
-    Each frame of ``states`` poses the model's casting mesh on its target mesh (the joints between
-    their bodies, :func:`body_transform`); :func:`pfdea.contact.solve` computes the springs with
-    the model's contact settings (:func:`contact_settings`: meshes, lumped E and nu, thicknesses,
-    proximity range) and JAM's hit rule; the results are summarised with JAM's definitions
-    (:meth:`ContactModel.frame_stats`).  JAM's values are read from the forces file and converted
-    to mm^2, N and MPa.  Nothing here is specific to one motion: any JAM forward simulation of the
-    model with its states and ForceReporter files can be given.
-
-    Parameters
-    ----------
-    states : pandas.DataFrame or path
-        JAM's ``*_states.sto`` (or any coordinates table) read by :func:`read_storage`.
-    forces : pandas.DataFrame or path
-        JAM's ``*_ForceReporter_forces.sto`` with the contact force's outputs, same frames.
-    model : OsimModel, path or ContactModel
-        The model; a :class:`ContactModel` (meshes already loaded) is used as it is.
-    geometry : path
-        Folder holding the model's mesh files (not used when ``model`` is a ContactModel).
-    force : str
-        Contact force to reproduce (default ``"pf_contact"``; must match a given ContactModel).
-    hit_rule : {"first", "facing"}
-        ``"first"`` (JAM's); ``"facing"`` gives pfdea's default for comparison.
-    engine : {"embree", "exact"}, optional
-        Ray engine of :func:`pfdea.contact.solve` (default: its default).
-
-    Returns
-    -------
-    pandas.DataFrame
-        One row per frame: ``frame``, ``time``, pfdea's ``area_mm2``, ``force_n`` (magnitude of the
-        force vector), ``mean_mpa`` (plain mean over faces with pressure > 0), ``max_mpa``,
-        ``mean_area_weighted_mpa`` (pfdea's), ``force_sum_n``, ``n_contact_faces``,
-        ``n_over_thickness``, ``cop_x_mm``.. (casting mesh frame); JAM's ``jam_area_mm2``,
-        ``jam_force_n``, ``jam_mean_mpa``, ``jam_max_mpa``, ``jam_cop_x_mm``..; attrs: settings,
-        sources and run time (``attrs["seconds"]``).
-
-    Raises
-    ------
-    InputError
-        Files that cannot be read, frames whose times differ between the two files, a forces file
-        without the contact force's outputs, and everything :class:`ContactModel` refuses.
-
-    Examples
-    --------
-    >>> from pfdea.opensim import read_storage, compare_with_jam
-    >>> from pfdea.paths import knee_geometry_dir
-    >>> d = knee_geometry_dir()
-    >>> st = read_storage(d / "passive_flexion_states.sto").iloc[[0, 250]]
-    >>> fo = read_storage(d / "passive_flexion_ForceReporter_forces.sto").iloc[[0, 250]]
-    >>> cmp = compare_with_jam(st, fo, d / "lenhart2015.osim", d)
-    >>> bool((relative_errors(cmp).abs().max() < 0.005).all())
-    True
-    """
-    states = read_storage(states) if isinstance(states, (str, Path)) else states
-    forces = read_storage(forces) if isinstance(forces, (str, Path)) else forces
-    for name, table in (("states", states), ("forces", forces)):
-        if not isinstance(table, pd.DataFrame):
-            raise InputError(f"{name}: expected a DataFrame from read_storage or a path, got {type(table).__name__}")
-        if "time" not in table.columns:
-            raise InputError(f"{table.attrs.get('path', name)}: no 'time' column")
-    if len(states) != len(forces) or not np.allclose(states["time"].to_numpy(), forces["time"].to_numpy(),
-                                                     rtol=0, atol=1e-9):
-        raise InputError(f"{states.attrs.get('path', 'states')} and {forces.attrs.get('path', 'forces')}: the "
-                         f"frames differ ({len(states)} vs {len(forces)} rows, or different times)")
-    cols = _jam_columns(forces, force)
-    contact = model if isinstance(model, ContactModel) else ContactModel(model, geometry, force)
-    if contact.settings.name != force:
-        raise InputError(f"compare_with_jam: the ContactModel reproduces {contact.settings.name!r}, not {force!r}")
-    df = contact.run(states, hit_rule=hit_rule, engine=engine)
-    jam_f = np.linalg.norm(forces[[cols[f"contact_force_{c}"] for c in "xyz"]].to_numpy(dtype=float), axis=1)
-    df["jam_area_mm2"] = _M2_TO_MM2 * forces[cols["contact_area"]].to_numpy(dtype=float)
-    df["jam_force_n"] = jam_f
-    df["jam_mean_mpa"] = _PA_TO_MPA * forces[cols["mean_pressure"]].to_numpy(dtype=float)
-    df["jam_max_mpa"] = _PA_TO_MPA * forces[cols["max_pressure"]].to_numpy(dtype=float)
-    for c in "xyz":
-        key = f"center_of_pressure_{c}"
-        df[f"jam_cop_{c}_mm"] = _M_TO_MM * forces[cols[key]].to_numpy(dtype=float) if key in cols else np.nan
-    df.attrs["forces"] = forces.attrs.get("path")
-    df.attrs["jam_columns"] = cols
-    return df
-
-
-def relative_errors(comparison: pd.DataFrame) -> pd.DataFrame:
-    """``pfdea / JAM - 1`` of the four compared quantities, on the frames where JAM reports contact.
-
-    Parameters
-    ----------
-    comparison : pandas.DataFrame
-        From :func:`compare_with_jam`.
-
-    Returns
-    -------
-    pandas.DataFrame
-        Columns ``area_mm2``, ``force_n``, ``mean_mpa``, ``max_mpa`` (fractions, not %), indexed by
-        ``frame``; frames where JAM's contact area is 0 are left out (no relative error exists).
-
-    Examples
-    --------
-    >>> import pandas as pd
-    >>> from pfdea.opensim import relative_errors
-    >>> c = pd.DataFrame({"frame": [0, 1], "area_mm2": [10.1, 0], "jam_area_mm2": [10.0, 0],
-    ...                   "force_n": [2, 0], "jam_force_n": [2, 0], "mean_mpa": [1, 0],
-    ...                   "jam_mean_mpa": [1, 0], "max_mpa": [1, 0], "jam_max_mpa": [1, 0]})
-    >>> relative_errors(c).round(4).to_dict("list")
-    {'area_mm2': [0.01], 'force_n': [0.0], 'mean_mpa': [0.0], 'max_mpa': [0.0]}
-    """
-    missing = [c for k, v in JAM_QUANTITIES.items() for c in (k, v) if c not in comparison.columns]
-    if missing:
-        raise InputError(f"comparison: missing columns {missing} (expected the table of compare_with_jam)")
-    on = comparison["jam_area_mm2"].to_numpy(dtype=float) > 0
-    sub = comparison[on]
-    out = pd.DataFrame({k: sub[k].to_numpy(dtype=float) / sub[v].to_numpy(dtype=float) - 1.0
-                        for k, v in JAM_QUANTITIES.items()},
-                       index=sub["frame"] if "frame" in sub.columns else sub.index)
-    return out

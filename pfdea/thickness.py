@@ -4,7 +4,8 @@ The dissertation gives every articular face a thickness: the Euclidean distance 
 centre to the underlying bone (MATLAB ``nearestNeighbor``, which returns the nearest bone *vertex*).
 Here the distance is measured to the exact closest point on the bone *surface* (``method="nearest"``),
 or along the inward normal of the face to the first bone triangle it meets (``method="ray"``, as the
-notes of the shipped Lenhart 2015 knee do).  The nearest distance runs on a KD-tree of triangle
+notes of the shipped Lenhart 2015 knee do), or by OpenSim JAM's own rule (``method="jam"``: the same
+ray, with JAM's clamping: too short, too long and no hit all give the minimum).  The nearest distance runs on a KD-tree of triangle
 centres followed by exact, vectorised point-triangle tests, with a bound that makes the candidate
 search provably complete (no approximation beyond floating point); the ray distance goes through
 pfdea's ray engine (:mod:`pfdea.raycast`: Embree refined in double precision, or the exact marcher).
@@ -57,6 +58,8 @@ __all__ = [
     "MAX_RAY_FALLBACK_FRACTION",
 ]
 
+_METHODS = ("nearest", "ray", "jam")
+
 #: Default lower clamp (mm): thinner values are segmentation slivers that would blow up p = K d / h.
 DEFAULT_MIN_MM = 0.5
 #: Default upper clamp (mm): no patellofemoral cartilage is thicker; equals contact's max_depth_mm.
@@ -97,11 +100,12 @@ class ThicknessReport:
         The same before clamping (``method="ray"``: ray distance, or nearest distance where the
         ray found nothing).
     method : str
-        ``"nearest"`` or ``"ray"``.
+        ``"nearest"``, ``"ray"`` or ``"jam"``.
     min_mm, max_mm : float
         The clamp.
     clamped_low, clamped_high : numpy.ndarray
-        Indices of faces raised to ``min_mm`` / lowered to ``max_mm``.
+        Indices of faces raised to ``min_mm`` / lowered to ``max_mm`` (``method="jam"``: set to
+        ``min_mm``, JAM's rule).
     ray_fallback : numpy.ndarray
         ``method="ray"``: faces whose inward ray met no bone within ``ray_max_mm``; they got the
         ``ray_miss`` fallback (nearest distance, or ``min_mm``).  Empty for ``"nearest"``.
@@ -179,11 +183,25 @@ def cartilage_thickness(
     bone : trimesh.Trimesh
         The surface the cartilage sits on: a bone mesh, a subchondral bone patch, or the
         subchondral side of a split cartilage solid.
-    method : {"nearest", "ray"}
+    method : {"nearest", "ray", "jam"}
         ``"nearest"``: exact Euclidean distance from the face centre to the closest point of the
         bone surface (the seed's nearest-neighbour thickness, made exact).  ``"ray"``: distance along
         the inward normal (``-normal``) from the face centre to the first bone triangle; faces whose
         ray meets nothing within ``ray_max_mm`` get the ``ray_miss`` fallback (reported).
+        ``"jam"``: OpenSim JAM's variable-thickness rule (``Smith2018ContactMesh``
+        ``computeVariableThickness``): the same inward ray, unbounded (``ray_max_mm`` defaults to
+        the two surfaces' joint bounding-box diagonal, beyond which no hit lies), and every face
+        whose distance is below ``min_mm``, *above* ``max_mm``, or whose ray misses the bone gets
+        ``min_mm`` (JAM's code does not lower a long ray to the maximum; ``ray_miss`` is ignored).
+        This differs from pfdea's own rules in those three places; on the shipped Lenhart 2015 knee
+        (clamp 1-10 mm for both rules, femur on its subchondral bone patch) JAM's map is 0.09 mm
+        thicker than ``"nearest"`` on the patella (mean 2.14 vs 2.06 mm: a ray is never shorter than
+        the nearest distance) and 0.62 mm thinner on the femur (1.96 vs 2.58 mm): -0.65 mm of that
+        mean comes from the femoral rim (2782 faces whose ray leaves the bone patch, JAM 1 mm) and
+        the 1720 faces whose ray runs past 10 mm (JAM 1 mm), +0.03 mm from the longer rays
+        elsewhere; against ``"ray"`` with ``ray_miss="min"`` the two maps differ by 0.003 mm
+        (patella) and 0.001 mm (femur) on average, at the few faces whose ray hits
+        between ``max_mm`` and ``2 max_mm`` (tests/test_jam.py).
     min_mm, max_mm : float
         Clamp of the result (defaults 0.5 and 10.0 mm).
     return_report : bool
@@ -249,8 +267,8 @@ def cartilage_thickness(
     t0 = time.perf_counter()
     articular = _checks.mesh(articular, "articular")
     bone = _checks.mesh(bone, "bone")
-    if method not in ("nearest", "ray"):
-        raise InputError(f"method={method!r}: use 'nearest' or 'ray'")
+    if method not in _METHODS:
+        raise InputError(f"method={method!r}: use one of {_METHODS}")
     engine = check_engine(engine)
     if ray_miss not in ("nearest", "min"):
         raise InputError(f"ray_miss={ray_miss!r}: use 'nearest' or 'min'")
@@ -260,7 +278,13 @@ def cartilage_thickness(
             raise InputError(f"{label}={value!r}: must be a finite number >= 0")
     if not max_mm > min_mm:
         raise InputError(f"max_mm={max_mm!r} must be greater than min_mm={min_mm!r}")
-    ray_max = 2.0 * float(max_mm) if ray_max_mm is None else float(ray_max_mm)
+    if ray_max_mm is not None:
+        ray_max = float(ray_max_mm)
+    elif method == "jam":  # JAM's ray is unbounded: no hit can lie beyond the two surfaces' joint bounding box
+        both = np.vstack([articular.bounds, bone.bounds])
+        ray_max = float(np.linalg.norm(both.max(axis=0) - both.min(axis=0))) + 1.0
+    else:
+        ray_max = 2.0 * float(max_mm)
     if not np.isfinite(ray_max) or ray_max <= 0:
         raise InputError(f"ray_max_mm={ray_max_mm!r}: must be a positive finite number")
 
@@ -297,9 +321,15 @@ def cartilage_thickness(
                                  engine=engine)
         miss = ~np.isfinite(t_hit)
         fallback = np.flatnonzero(miss)
-        raw = np.where(miss, d_near if ray_miss == "nearest" else float(min_mm), t_hit)
+        if method == "jam":
+            raw = np.where(miss, float(min_mm), t_hit)
+        else:
+            raw = np.where(miss, d_near if ray_miss == "nearest" else float(min_mm), t_hit)
 
-    thickness = np.clip(raw, min_mm, max_mm)
+    if method == "jam":  # JAM's clamping: below the minimum, above the maximum and no hit all give the minimum
+        thickness = np.where((raw < min_mm) | (raw > max_mm), float(min_mm), raw)
+    else:
+        thickness = np.clip(raw, min_mm, max_mm)
     clamped_low, clamped_high = np.flatnonzero(raw < min_mm), np.flatnonzero(raw > max_mm)
     messages = ()
     if check_plausible:
@@ -318,7 +348,7 @@ def cartilage_thickness(
         clamped_low=clamped_low,
         clamped_high=clamped_high,
         ray_fallback=fallback,
-        ray_max_mm=ray_max if method == "ray" else float("nan"),
+        ray_max_mm=ray_max if method in ("ray", "jam") else float("nan"),
         fraction_normals_toward_bone=fraction_toward,
         seconds=time.perf_counter() - t0,
         warnings=messages,
@@ -343,7 +373,7 @@ def _plausibility(name, method, raw, min_mm, max_mm, n_low, n_high, n_fallback, 
     if fraction_toward > MAX_NORMALS_TOWARD_BONE_FRACTION:
         reasons.append(f"{100 * fraction_toward:.0f}% of the articular normals point toward the bone (more than "
                        f"60 deg past sideways; the bone pierces the cartilage there)")
-    if method == "ray" and n_fallback > MAX_RAY_FALLBACK_FRACTION * n:
+    if method in ("ray", "jam") and n_fallback > MAX_RAY_FALLBACK_FRACTION * n:
         reasons.append(f"{100 * n_fallback / n:.0f}% of the rays ({n_fallback} of {n}) miss the bone")
     if not reasons:
         return ()

@@ -18,9 +18,9 @@ from scipy.spatial.transform import Rotation
 
 from pfdea.datasets import data_path
 from pfdea.errors import InputError, PfdeaWarning
+from pfdea.jam import ContactModel
 from pfdea.opensim import (
     BodyTransforms,
-    ContactModel,
     StorageWarning,
     read_body_transforms,
     read_model,

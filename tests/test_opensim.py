@@ -1,4 +1,5 @@
-"""Tests of pfdea.opensim on the shipped Lenhart 2015 knee and its OpenSim JAM simulations.
+"""Tests of pfdea.opensim (and pfdea.jam on the 2020 release) on the shipped Lenhart 2015 knee and its
+OpenSim JAM simulations (JAM's current models, laws and HDF5 results: tests/test_jam.py).
 
 Independent references: the storage text itself (cells parsed here with plain ``float``), the
 model XML (read here with ElementTree), scipy's Rotation for OpenSim's SpatialTransform
@@ -13,18 +14,20 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from pfdea.errors import InputError
-from pfdea.opensim import (
+from pfdea.jam import (
     ContactModel,
-    body_transform,
     compare_hit_rules,
     compare_with_jam,
     contact_settings,
-    coordinate_values,
     facet_labels,
+    relative_errors,
+)
+from pfdea.opensim import (
+    body_transform,
+    coordinate_values,
     joint_transform,
     read_model,
     read_storage,
-    relative_errors,
 )
 from pfdea.paths import knee_geometry_dir
 

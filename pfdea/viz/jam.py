@@ -1,8 +1,8 @@
 """Figures of notebook 06: the Lenhart 2015 knee, pfdea against OpenSim JAM, and walking.
 
-Every function returns a matplotlib Figure; the data come from :mod:`pfdea.opensim` (tables of
-:func:`~pfdea.opensim.compare_with_jam`, :func:`~pfdea.opensim.compare_hit_rules`,
-:meth:`~pfdea.opensim.ContactModel.run`).  Patellar maps are drawn in the patella's OpenSim body
+Every function returns a matplotlib Figure; the data come from :mod:`pfdea.jam` (tables of
+:func:`~pfdea.jam.compare_with_jam`, :func:`~pfdea.jam.compare_hit_rules`,
+:meth:`~pfdea.jam.ContactModel.run`).  Patellar maps are drawn in the patella's OpenSim body
 frame projected on its frontal plane (Z, Y): lateral (+Z, right knee) to the right, superior up,
 i.e. the articular surface seen from behind the patella.
 """
@@ -19,10 +19,13 @@ __all__ = [
     "comparison_figure",
     "frontal_axes",
     "hit_rules_figure",
+    "laws_figure",
     "nearest_frames",
     "stress_maps_figure",
     "thickness_figure",
+    "thickness_rules_figure",
     "walking_figure",
+    "walking_jam_figure",
 ]
 
 #: Plot axes (x, y) of a body-frame map: OpenSim Z (to the subject's right) and Y (superior).
@@ -117,7 +120,7 @@ def comparison_figure(comparison: pd.DataFrame, flexion_deg, hold_s: float | Non
     Parameters
     ----------
     comparison : pandas.DataFrame
-        From :func:`pfdea.opensim.compare_with_jam`.
+        From :func:`pfdea.jam.compare_with_jam`.
     flexion_deg : (n_frames,) array
         Knee flexion of each frame (x axis).
     hold_s : float, optional
@@ -136,7 +139,7 @@ def comparison_figure(comparison: pd.DataFrame, flexion_deg, hold_s: float | Non
     """
     import matplotlib.pyplot as plt
 
-    from pfdea.opensim import JAM_QUANTITIES, relative_errors
+    from pfdea.jam import JAM_QUANTITIES, relative_errors
 
     flex = np.asarray(flexion_deg, dtype=float)
     if flex.shape != (len(comparison),):
@@ -175,7 +178,7 @@ def stress_maps_figure(contact, results, titles, vmax=None):
 
     Parameters
     ----------
-    contact : pfdea.opensim.ContactModel
+    contact : pfdea.jam.ContactModel
     results : list of pfdea.contact.ContactResult
     titles : list of str
     vmax : float, optional
@@ -210,9 +213,9 @@ def hit_rules_figure(per_frame: pd.DataFrame, per_face: pd.DataFrame, flexion_de
     Parameters
     ----------
     per_frame, per_face : pandas.DataFrame
-        From :func:`pfdea.opensim.compare_hit_rules`.
+        From :func:`pfdea.jam.compare_hit_rules`.
     flexion_deg : (n_frames,) array
-    contact : pfdea.opensim.ContactModel
+    contact : pfdea.jam.ContactModel
     patch : (n_casting_faces,) array, optional
     patch_row : int, optional
         Row of ``per_frame`` that ``patch`` shows (for the title).
@@ -262,7 +265,7 @@ def walking_figure(run: pd.DataFrame, knee_flexion_deg=None):
     Parameters
     ----------
     run : pandas.DataFrame
-        From :meth:`pfdea.opensim.ContactModel.run` with ``facets=`` (per-facet columns).
+        From :meth:`pfdea.jam.ContactModel.run` with ``facets=`` (per-facet columns).
     knee_flexion_deg : (n,) array, optional
         Drawn on a second axis of the first panel.
     """
@@ -298,4 +301,150 @@ def walking_figure(run: pd.DataFrame, knee_flexion_deg=None):
     axes[1, 2].set_title("centre of pressure, superior y (mm, patella frame)", fontsize=10)
     axes[1, 2].set_xlabel("time (s)")
     fig.suptitle("Walking (COMAK-predicted kinematics: model predictions, not measurements)", fontsize=11)
+    return fig
+
+
+def walking_jam_figure(comparison: pd.DataFrame, consistent, cycle_pct=None, tolerance: float = 0.005):
+    """pfdea against JAM's own outputs over a walking run, frame by frame (6 panels).
+
+    Area, force, mean and max pressure and the medial-lateral centre of pressure: pfdea as lines,
+    JAM as dots; frames where JAM's output is not consistent (``consistent`` False, e.g.
+    :meth:`pfdea.jam.JamResults.consistency`) as red crosses at the top of the panel with JAM's value
+    written beside them (off the scale), never dropped.  The last panel: ``|pfdea / JAM - 1|`` of the
+    four quantities on the consistent frames against ``tolerance``.
+
+    Parameters
+    ----------
+    comparison : pandas.DataFrame
+        From :func:`pfdea.jam.compare_with_jam`.
+    consistent : (n,) bool array
+    cycle_pct : (n,) array, optional
+        x axis (e.g. % of the gait cycle); default the time.
+    tolerance : float
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> c = pd.DataFrame({"time": [0.0, 1.0, 2.0], "area_mm2": [1.0, 2, 3], "jam_area_mm2": [1.0, 9, 3],
+    ...                   "force_n": [1.0, 2, 3], "jam_force_n": [1.0, 9, 3], "mean_mpa": [1.0, 1, 1],
+    ...                   "jam_mean_mpa": [1.0, 5, 1], "max_mpa": [1.0, 2, 2], "jam_max_mpa": [1.0, 9, 2],
+    ...                   "cop_z_mm": [0.0, 1, 2], "jam_cop_z_mm": [0.0, 5, 2]})
+    >>> len(walking_jam_figure(c, [True, False, True]).axes)
+    6
+    """
+    import matplotlib.pyplot as plt
+
+    need = [c for q, _ in _QUANTITIES for c in (q, f"jam_{q}")] + ["time", "cop_z_mm", "jam_cop_z_mm"]
+    missing = [c for c in need if c not in comparison.columns]
+    if missing:
+        raise InputError(f"walking_jam_figure: comparison lacks columns {missing} (use pfdea.jam.compare_with_jam)")
+    ok = np.asarray(consistent, bool)
+    if ok.shape != (len(comparison),):
+        raise InputError(f"walking_jam_figure: consistent has shape {ok.shape}, expected ({len(comparison)},)")
+    x = comparison["time"].to_numpy() if cycle_pct is None else np.asarray(cycle_pct, dtype=float)
+    fig, axes = plt.subplots(2, 3, figsize=(16, 7.5), sharex=True, layout="constrained")
+    panels = list(_QUANTITIES) + [("cop_z_mm", "centre of pressure, medial-lateral z (mm)")]
+    for ax, (col, title) in zip(axes.flat, panels):
+        ours, theirs = comparison[col].to_numpy(dtype=float), comparison[f"jam_{col}"].to_numpy(dtype=float)
+        ax.plot(x, ours, color="C0", lw=1.5, label="pfdea")
+        ax.plot(x[ok], theirs[ok], "o", color="k", ms=2.5, label="JAM")
+        shown = np.concatenate([ours[np.isfinite(ours)], theirs[ok & np.isfinite(theirs)]])
+        lo, hi = (float(shown.min()), float(shown.max())) if len(shown) else (0.0, 1.0)
+        pad = 0.08 * (hi - lo or 1.0)
+        ax.set_ylim(lo - pad, hi + 3 * pad)
+        for i in np.flatnonzero(~ok):
+            ax.plot(x[i], hi + 2 * pad, "x", color="C3", ms=8, mew=2)
+            ax.annotate(f"JAM {theirs[i]:.4g}", (x[i], hi + 2 * pad), xytext=(6, -3), textcoords="offset points",
+                        color="C3", fontsize=8)
+        ax.set_title(title, fontsize=10)
+    axes[0, 0].legend(fontsize=8, loc="upper right")
+    ax = axes[1, 2]
+    ax.cla()
+    for col, title in _QUANTITIES:
+        jam_v = comparison[f"jam_{col}"].to_numpy(dtype=float)
+        err = np.abs(np.divide(comparison[col].to_numpy(dtype=float), jam_v, out=np.full(len(jam_v), np.nan),
+                               where=jam_v > 0) - 1)
+        ax.semilogy(x[ok], np.maximum(err[ok], 1e-12), ".", ms=4, label=title.split(" (")[0])
+    ax.axhline(tolerance, color="C3", ls="--", lw=1)
+    ax.set_title(f"|pfdea / JAM - 1| on consistent frames (dashed: {tolerance:g})", fontsize=10)
+    ax.legend(fontsize=7, ncol=2)
+    for a in axes[1]:
+        a.set_xlabel("time (s)" if cycle_pct is None else "gait cycle (%)")
+    n_bad = int((~ok).sum())
+    fig.suptitle(f"COMAK walking run: pfdea (lines) against JAM's own outputs (dots); "
+                 f"{n_bad} frame(s) where JAM's output is not consistent (red crosses)", fontsize=11)
+    return fig
+
+
+def thickness_rules_figure(patella, h_patella_jam, h_patella_own, femur, h_femur_jam, h_femur_own,
+                           vmax: float | None = None, own_label: str = "pfdea"):
+    """JAM's thickness rule and its difference from pfdea's, on both surfaces (4 panels).
+
+    For each surface: the map by JAM's rule, then JAM minus pfdea (mm, blue: JAM thinner; pfdea's map is
+    the first minus the second).  Femoral maps show the anterior-facing faces (OpenSim +x), patellar
+    maps the articular surface seen from behind.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> import trimesh
+    >>> m = trimesh.creation.icosphere(subdivisions=1)
+    >>> one = np.ones(len(m.faces))
+    >>> len(thickness_rules_figure(m, one, one, m, one, 2 * one).axes) >= 4
+    True
+    """
+    import matplotlib.pyplot as plt
+
+    hs = [np.asarray(h, dtype=float) for h in (h_patella_jam, h_patella_own, h_femur_jam, h_femur_own)]
+    vmax = float(max(np.percentile(h, 99) for h in hs)) if vmax is None else vmax
+    fig, axes = plt.subplots(1, 4, figsize=(19, 4.6), gridspec_kw={"width_ratios": [1, 1, 1.4, 1.4]},
+                             layout="constrained")
+    front = np.asarray(femur.face_normals)[:, 0] > 0
+    rows = ((patella, None, hs[0], hs[1], "patella"), (_subset(femur, front), front, hs[2], hs[3], "femur (anterior)"))
+    for k, (mesh, keep, jam_h, own_h, name) in enumerate(rows):
+        if keep is not None:
+            jam_h, own_h = jam_h[keep], own_h[keep]
+        d = jam_h - own_h
+        lim = float(max(np.percentile(np.abs(d), 99), 1e-3))
+        face_map(axes[2 * k], mesh, jam_h, axes=frontal_axes, vmin=0, vmax=vmax, label="thickness (mm)")
+        _frontal_labels(axes[2 * k], f"{name}: JAM's rule (mean {jam_h.mean():.2f} mm)")
+        face_map(axes[2 * k + 1], mesh, d, axes=frontal_axes, cmap="coolwarm", vmin=-lim, vmax=lim,
+                 label=f"JAM - {own_label} (mm)")
+        _frontal_labels(axes[2 * k + 1], f"{name}: JAM - {own_label}\n(mean {d.mean():+.2f} mm; "
+                                         f"{own_label} mean {own_h.mean():.2f} mm)")
+    return fig
+
+
+def laws_figure(runs: dict, x=None, xlabel: str = "time (s)"):
+    """The same poses under several contact laws: force, max pressure and area per frame (3 panels).
+
+    Parameters
+    ----------
+    runs : dict
+        label -> table of :meth:`pfdea.jam.ContactModel.run` (same frames).
+    x : (n,) array, optional
+        Default the first table's ``time``.
+
+    Examples
+    --------
+    >>> import matplotlib; matplotlib.use("Agg")
+    >>> r = pd.DataFrame({"time": [0.0, 1.0], "force_n": [1.0, 2.0], "max_mpa": [1.0, 1.5], "area_mm2": [5.0, 6.0]})
+    >>> len(laws_figure({"a": r, "b": r}).axes)
+    3
+    """
+    import matplotlib.pyplot as plt
+
+    if not runs:
+        raise InputError("laws_figure: no runs given")
+    first = next(iter(runs.values()))
+    x = first["time"].to_numpy() if x is None else np.asarray(x, dtype=float)
+    fig, axes = plt.subplots(1, 3, figsize=(16, 4.2), sharex=True, layout="constrained")
+    styles = ["-", "--", ":", "-."]
+    for k, (label, run) in enumerate(runs.items()):
+        for ax, col in zip(axes, ("force_n", "max_mpa", "area_mm2")):
+            ax.plot(x, run[col], ls=styles[k % len(styles)], lw=1.6, label=label)
+    for ax, title in zip(axes, ("contact force (N)", "max pressure (MPa)", "contact area (mm$^2$)")):
+        ax.set_title(title, fontsize=10)
+        ax.set_xlabel(xlabel)
+    axes[0].legend(fontsize=8)
     return fig
