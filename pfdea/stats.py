@@ -33,8 +33,25 @@ __all__ = [
     "ICC_ALIASES",
     "ICC_KINDS",
     "PADJUST_METHODS",
+    "ANOVA_DESIGNS",
+    "CORRECTION_METHODS",
+    "CORRELATION_METHODS",
+    "CORRELATION_POWER_METHODS",
+    "COV_TYPES",
+    "POWER_KINDS",
     "BlandAltman",
     "Chi2Result",
+    "Correlation",
+    "Regression",
+    "adjust_pvalues",
+    "association_table",
+    "correlation",
+    "f_from_eta_squared",
+    "partial_correlation",
+    "power",
+    "power_curve",
+    "regression",
+    "sample_size",
     "ICCResult",
     "Pearson",
     "Shapiro",
@@ -922,3 +939,651 @@ def posthoc(
         return pg.pairwise_tests(
             data=df, dv=dv, within=within, between=between, subject=subject, padjust=padjust
         )
+
+
+# ----------------------------------------------------------------------------------------------
+# Associations of per-subject tables (issue 24): correlation with CIs, partial correlation,
+# covariate-adjusted regression, multiple-comparison corrections
+# ----------------------------------------------------------------------------------------------
+
+#: Correlation methods of :func:`correlation` and :func:`partial_correlation`.
+CORRELATION_METHODS = ("pearson", "spearman")
+#: Multiple-comparison corrections of :func:`adjust_pvalues` (statsmodels' names): Holm's step-down
+#: family-wise correction and Benjamini-Hochberg's false discovery rate.
+CORRECTION_METHODS = ("holm", "fdr_bh", "bonferroni", "none")
+
+
+class Correlation(NamedTuple):
+    """A correlation coefficient with its 95 % CI (Fisher z), two-sided p and number of pairs."""
+
+    r: float
+    ci_low: float
+    ci_high: float
+    p: float
+    n: int
+    method: str
+
+
+def _method(method: str, valid, name: str = "method") -> str:
+    if method not in valid:
+        raise InputError(f"{name}: unknown {method!r}; valid are {list(valid)}")
+    return method
+
+
+def correlation(x, y, method: str = "pearson") -> Correlation:
+    """Pearson or Spearman correlation with its 95 % confidence interval (pingouin.corr).
+
+    The CI is Fisher's z interval ``tanh(atanh(r) -/+ 1.96 / sqrt(n - 3))`` (pingouin's, computed
+    here at full precision), for Spearman's rho the same transform of rho, as pingouin does.
+
+    Parameters
+    ----------
+    x, y : array_like
+        Paired values, same length, at least 4 pairs (the CI needs n > 3), no NaN, neither constant.
+    method : {"pearson", "spearman"}
+
+    Returns
+    -------
+    Correlation
+        ``(r, ci_low, ci_high, p, n, method)``.
+
+    Raises
+    ------
+    InputError
+        Unknown method, NaN, fewer than 4 pairs, lengths differ, zero variance.
+
+    Examples
+    --------
+    >>> from pfdea.stats import correlation
+    >>> c = correlation([1, 2, 3, 4, 5, 6], [1.2, 1.9, 3.4, 3.9, 5.3, 5.8])
+    >>> round(c.r, 3), round(c.ci_low, 3), round(c.ci_high, 3), c.n
+    (0.991, 0.92, 0.999, 6)
+    """
+    _method(method, CORRELATION_METHODS)
+    a, b = _as_pair(x, y, ("x", "y"), min_n=4)
+    for name, v in (("x", a), ("y", b)):
+        if np.ptp(v) == 0:
+            raise InputError(f"{name}: all values are equal (zero variance); the correlation is undefined")
+    with _pingouin_call() as pg, warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Sample size is too small to estimate power", category=UserWarning)
+        res = pg.corr(a, b, method=method)          # (pingouin's own power column is not used)
+    r = float(res["r"].iloc[0])
+    _no_nan_result({"r": r}, "correlation")
+    lo, hi = _fisher_ci(r, a.size)
+    return Correlation(r=r, ci_low=lo, ci_high=hi, p=float(res["p_val"].iloc[0]), n=int(a.size), method=method)
+
+
+def _fisher_ci(r: float, n_eff: float) -> tuple[float, float]:
+    """95 % CI of a correlation by Fisher's z: ``tanh(atanh(r) -/+ z_.975 / sqrt(n_eff - 3))``, at full
+    precision (pingouin's own CI95 is rounded to 6 decimals whatever its options say)."""
+    if abs(r) >= 1:
+        return float(r), float(r)
+    half = sps.norm.ppf(0.975) / np.sqrt(n_eff - 3)
+    z = np.arctanh(r)
+    return float(np.tanh(z - half)), float(np.tanh(z + half))
+
+
+def _covariate_frame(df, columns: list[str], name: str = "df") -> pd.DataFrame:
+    """Numeric covariates as they are; text/categorical/bool ones as 0/1 dummies (first level dropped)."""
+    out = []
+    for c in columns:
+        col = df[c]
+        if pd.api.types.is_bool_dtype(col) or not pd.api.types.is_numeric_dtype(col):
+            dummies = pd.get_dummies(col.astype(str), prefix=c, drop_first=True, dtype=float)
+            if dummies.shape[1] == 0:
+                raise InputError(f"{name}[{c!r}]: a covariate with one level only ({col.iloc[0]!r}) adjusts nothing")
+            out.append(dummies)
+        else:
+            out.append(col.astype(float).to_frame(c))
+    return pd.concat(out, axis=1) if out else pd.DataFrame(index=df.index)
+
+
+def partial_correlation(df: pd.DataFrame, x: str, y: str, covariates: Sequence[str],
+                        method: str = "pearson") -> Correlation:
+    """Correlation of two columns adjusted for covariates (pingouin.partial_corr).
+
+    Text, categorical or boolean covariates (sex, group) enter as 0/1 indicator columns. The
+    partial r is the correlation of the residuals of ``x`` and ``y`` after regressing each on the
+    covariates; p uses ``n - 2 - k`` degrees of freedom (k covariate columns) and the Fisher z CI
+    ``n - k`` pairs, as pingouin does.
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        One row per subject.
+    x, y : str
+        Numeric columns.
+    covariates : sequence of str
+        Columns to adjust for (at least one).
+    method : {"pearson", "spearman"}
+
+    Returns
+    -------
+    Correlation
+
+    Raises
+    ------
+    InputError
+        Missing columns, NaN, non-numeric x/y, no covariates, too few subjects (n must exceed
+        k + 3), a constant column.
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from pfdea.stats import partial_correlation
+    >>> df = pd.DataFrame({"stress": [2.1, 2.9, 3.2, 3.8, 4.1, 5.0, 5.2, 6.1],
+    ...                    "pain": [0, 1, 1, 2, 2, 3, 4, 4],
+    ...                    "age": [60, 66, 61, 70, 65, 72, 68, 75]})
+    >>> c = partial_correlation(df, "stress", "pain", ["age"])
+    >>> round(c.r, 3), c.n
+    (0.929, 8)
+    """
+    _method(method, CORRELATION_METHODS)
+    covariates = _as_names(covariates)
+    if not covariates:
+        raise InputError("covariates: give at least one column (without covariates use correlation())")
+    if x in covariates or y in covariates or x == y:
+        raise InputError(f"x, y, covariates: {x!r}, {y!r} and {covariates} must be different columns")
+    _check_frame(df, [x, y, *covariates], numeric=[x, y])
+    cov = _covariate_frame(df, covariates)
+    n, k = len(df), cov.shape[1]
+    if n < k + 4:
+        raise InputError(f"df: a partial correlation with {k} covariate column(s) needs at least {k + 4} rows, got {n}")
+    for c in [x, y, *cov.columns]:
+        values = df[c] if c in (x, y) else cov[c]
+        if np.ptp(values.to_numpy(dtype=float)) == 0:
+            raise InputError(f"df[{c!r}]: constant column; the partial correlation is undefined")
+    data = pd.concat([df[[x, y]].astype(float).reset_index(drop=True), cov.reset_index(drop=True)], axis=1)
+    with _pingouin_call() as pg:
+        res = pg.partial_corr(data=data, x=x, y=y, covar=list(cov.columns), method=method)
+    r = float(res["r"].iloc[0])
+    _no_nan_result({"r": r}, "partial_correlation")
+    lo, hi = _fisher_ci(r, n - k)
+    return Correlation(r=r, ci_low=lo, ci_high=hi, p=float(res["p_val"].iloc[0]), n=n, method=method)
+
+
+@dataclass(frozen=True)
+class Regression:
+    """An ordinary least-squares fit (statsmodels OLS).
+
+    Attributes
+    ----------
+    coefficients : pandas.DataFrame
+        One row per term (``"Intercept"``, the predictor, each covariate column): ``term, estimate,
+        se, t, p, ci_low, ci_high`` (95 %).
+    n : int
+        Rows fitted.
+    r_squared, adj_r_squared : float
+    residual_sd : float
+        sqrt of the residual mean square.
+    """
+
+    coefficients: pd.DataFrame
+    n: int
+    r_squared: float
+    adj_r_squared: float
+    residual_sd: float
+
+    def term(self, name: str) -> pd.Series:
+        """The row of one term."""
+        rows = self.coefficients[self.coefficients.term == name]
+        if rows.empty:
+            raise InputError(f"term: no term {name!r}; terms are {self.coefficients.term.tolist()}")
+        return rows.iloc[0]
+
+
+#: Covariance estimators of :func:`regression` (statsmodels' names): the classical one, or White's
+#: heteroscedasticity-consistent ones (HC3: MacKinnon and White 1985, for small samples).
+COV_TYPES = ("nonrobust", "HC0", "HC1", "HC2", "HC3")
+
+
+def regression(df: pd.DataFrame, y: str, x: str | Sequence[str], covariates: Sequence[str] = (),
+               alpha: float = 0.05, cov_type: str = "nonrobust") -> Regression:
+    """Linear regression of ``y`` on predictor(s) ``x`` adjusting for ``covariates`` (statsmodels OLS).
+
+    Text, categorical or boolean covariates (sex, group) enter as 0/1 indicator columns named
+    ``<column>_<level>`` (first level in sorted order is the reference).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        One row per subject.
+    y : str
+        Numeric outcome.
+    x : str or sequence of str
+        Numeric predictor(s).
+    covariates : sequence of str
+        Adjustment columns (numeric, or text/categorical: dummies).
+    alpha : float
+        ``1 - alpha`` confidence intervals (default 95 %).
+    cov_type : str
+        One of :data:`COV_TYPES`: ``"nonrobust"`` (constant residual variance) or a
+        heteroscedasticity-consistent estimator (``"HC3"`` where the noise grows with the mean,
+        e.g. count scores).
+
+    Returns
+    -------
+    Regression
+
+    Raises
+    ------
+    InputError
+        Missing columns, NaN, non-numeric ``y``/``x``, no residual degrees of freedom, a design
+        matrix of deficient rank (e.g. a covariate that equals a predictor).
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from pfdea.stats import regression
+    >>> df = pd.DataFrame({"severity": [0.0, 0.5, 1.0, 1.5, 2.0, 2.5],
+    ...                    "womac": [0.2, 2.1, 3.8, 6.2, 8.1, 9.7],
+    ...                    "sex": ["f", "m", "f", "m", "f", "m"]})
+    >>> fit = regression(df, "womac", "severity", ["sex"])
+    >>> fit.coefficients.term.tolist(), round(float(fit.term("severity").estimate), 3)
+    (['Intercept', 'severity', 'sex_m'], 3.875)
+    """
+    from statsmodels.regression.linear_model import OLS
+
+    xs, covariates = _as_names(x), _as_names(covariates)
+    _method(cov_type, COV_TYPES, "cov_type")
+    alpha = _as_number(alpha, "alpha", minimum=0, strict=True)
+    if alpha >= 1:
+        raise InputError(f"alpha: must be in (0, 1), got {alpha}")
+    _check_frame(df, [y, *xs, *covariates], numeric=[y, *xs])
+    design = pd.concat([df[xs].astype(float), _covariate_frame(df, covariates)], axis=1)
+    design.insert(0, "Intercept", 1.0)
+    n, p = design.shape
+    if n <= p:
+        raise InputError(f"df: {n} rows cannot fit {p} coefficients ({list(design.columns)}); need more rows")
+    if np.linalg.matrix_rank(design.to_numpy(dtype=float)) < p:
+        raise InputError(f"df: the design matrix {list(design.columns)} is rank-deficient "
+                         "(a constant or duplicated predictor/covariate)")
+    fit = OLS(df[y].astype(float).to_numpy(), design.to_numpy(dtype=float)).fit(cov_type=cov_type)
+    ci = np.asarray(fit.conf_int(alpha))
+    table = pd.DataFrame({"term": list(design.columns), "estimate": fit.params, "se": fit.bse,
+                          "t": fit.tvalues, "p": fit.pvalues, "ci_low": ci[:, 0], "ci_high": ci[:, 1]})
+    return Regression(coefficients=table, n=int(n), r_squared=float(fit.rsquared),
+                      adj_r_squared=float(fit.rsquared_adj), residual_sd=float(np.sqrt(fit.scale)))
+
+
+def adjust_pvalues(p, method: str = "holm") -> np.ndarray:
+    """p-values adjusted for multiple comparisons (statsmodels.stats.multitest.multipletests).
+
+    ``"holm"``: Holm's step-down family-wise error correction; ``"fdr_bh"``: Benjamini and
+    Hochberg's false discovery rate; ``"bonferroni"``; ``"none"`` returns them unchanged.
+
+    Parameters
+    ----------
+    p : array_like
+        p-values in [0, 1], no NaN.
+    method : str
+        One of :data:`CORRECTION_METHODS`.
+
+    Returns
+    -------
+    numpy.ndarray
+        Adjusted p-values in the input order (reject where <= the level).
+
+    Raises
+    ------
+    InputError
+        Unknown method, NaN, values outside [0, 1], an empty input.
+
+    Examples
+    --------
+    >>> from pfdea.stats import adjust_pvalues
+    >>> adjust_pvalues([0.01, 0.04, 0.03], "holm").round(3).tolist()
+    [0.03, 0.06, 0.06]
+    >>> adjust_pvalues([0.01, 0.04, 0.03], "fdr_bh").round(3).tolist()
+    [0.03, 0.04, 0.04]
+    """
+    from statsmodels.stats.multitest import multipletests
+
+    _method(method, CORRECTION_METHODS)
+    values = _as_vector(p, "p", min_n=1)
+    if ((values < 0) | (values > 1)).any():
+        raise InputError(f"p: {int(((values < 0) | (values > 1)).sum())} values are outside [0, 1]")
+    if method == "none":
+        return values.copy()
+    return np.asarray(multipletests(values, method=method)[1], dtype=float)
+
+
+def association_table(df: pd.DataFrame, predictors: Sequence[str], outcomes: Sequence[str],
+                      method: str = "pearson", covariates: Sequence[str] = (),
+                      corrections: Sequence[str] = ("holm", "fdr_bh")) -> pd.DataFrame:
+    """Every predictor x outcome correlation of a per-subject table, with CIs and corrected p.
+
+    One row per pair: ``predictor, outcome, method, n, r, ci_low, ci_high, p`` (from
+    :func:`correlation`, or :func:`partial_correlation` when ``covariates`` are given) and one
+    ``p_<correction>`` column per correction, applied over all the pairs of the table (one family).
+
+    Parameters
+    ----------
+    df : pandas.DataFrame
+        One row per subject.
+    predictors, outcomes : sequence of str
+        Numeric columns (e.g. facet stress metrics, clinical scores).
+    method : {"pearson", "spearman"}
+    covariates : sequence of str
+        Adjust each pair for these columns (partial correlation).
+    corrections : sequence of str
+        Methods of :func:`adjust_pvalues`.
+
+    Returns
+    -------
+    pandas.DataFrame
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> from pfdea.stats import association_table
+    >>> df = pd.DataFrame({"stress": [1.0, 2.0, 3.0, 4.0, 5.0], "pain": [0, 1, 1, 3, 4],
+    ...                    "adls": [70, 66, 68, 60, 58]})
+    >>> t = association_table(df, ["stress"], ["pain", "adls"])
+    >>> t[["outcome", "r", "p_holm"]].round(3).values.tolist()
+    [['pain', 0.962, 0.018], ['adls', -0.916, 0.029]]
+    """
+    for c in corrections:
+        _method(c, CORRECTION_METHODS, "corrections")
+    predictors, outcomes, covariates = _as_names(predictors), _as_names(outcomes), _as_names(covariates)
+    if not predictors or not outcomes:
+        raise InputError("predictors, outcomes: give at least one column each")
+    rows = []
+    for pred in predictors:
+        for out in outcomes:
+            c = (partial_correlation(df, pred, out, covariates, method) if covariates
+                 else correlation(_check_frame(df, [pred, out], numeric=[pred, out])[pred],
+                                  df[out], method))
+            rows.append({"predictor": pred, "outcome": out, "method": method, "n": c.n, "r": c.r,
+                         "ci_low": c.ci_low, "ci_high": c.ci_high, "p": c.p})
+    table = pd.DataFrame(rows)
+    for c in corrections:
+        table[f"p_{c}"] = adjust_pvalues(table.p, c)
+    if covariates:
+        table["covariates"] = ", ".join(covariates)
+    return table
+
+
+# ----------------------------------------------------------------------------------------------
+# Sample size and power (issue 24): exact noncentral t and F; Fisher's z or the exact
+# distribution of r for correlations
+# ----------------------------------------------------------------------------------------------
+
+#: Designs of :func:`power` and :func:`sample_size`.
+POWER_KINDS = ("two_sample", "correlation", "anova")
+#: ANOVA designs: one-way; the between-subjects (group) effect, the within (time) effect or the
+#: group x time interaction of a mixed design with ``n_measures`` repeated measures correlated ``rho``.
+ANOVA_DESIGNS = ("one_way", "mixed_between", "mixed_within", "mixed_interaction")
+#: Methods for the correlation: the exact distribution of the sample r of a bivariate normal
+#: (Fisher 1915; G*Power's "exact" test), the default, or Fisher's z normal approximation.
+CORRELATION_POWER_METHODS = ("fisher_z", "exact")
+
+
+def f_from_eta_squared(eta_squared) -> float:
+    """Cohen's f of an ANOVA effect from (partial) eta squared: ``sqrt(eta2 / (1 - eta2))``.
+
+    Examples
+    --------
+    >>> from pfdea.stats import f_from_eta_squared
+    >>> round(f_from_eta_squared(0.0588), 3)      # Cohen's "medium" f = 0.25
+    0.25
+    """
+    e = _as_number(eta_squared, "eta_squared", minimum=0, strict=True)
+    if e >= 1:
+        raise InputError(f"eta_squared: must be in (0, 1), got {e}")
+    return float(np.sqrt(e / (1 - e)))
+
+
+def _power_options(kind, alpha, alternative, options) -> dict:
+    _method(kind, POWER_KINDS, "kind")
+    alpha = _as_number(alpha, "alpha", minimum=0, strict=True)
+    if alpha >= 1:
+        raise InputError(f"alpha: must be in (0, 1), got {alpha}")
+    _method(alternative, ("two-sided", "larger"), "alternative")
+    valid = {"two_sample": {"ratio"},
+             "correlation": {"method"},
+             "anova": {"k_groups", "design", "n_measures", "rho", "epsilon", "effect_measure"}}[kind]
+    unknown = sorted(set(options) - valid)
+    if unknown:
+        raise InputError(f"{kind}: unknown option(s) {unknown}; valid are {sorted(valid)}")
+    out = {"alpha": alpha, "alternative": alternative, **options}
+    if kind == "two_sample":
+        out["ratio"] = _as_number(options.get("ratio", 1.0), "ratio", minimum=0, strict=True)
+    elif kind == "correlation":
+        out["method"] = _method(options.get("method", "exact"), CORRELATION_POWER_METHODS)
+    else:
+        if alternative != "two-sided":
+            raise InputError("alternative: the F test of an ANOVA has one form; leave 'two-sided'")
+        out["k_groups"] = _as_count(options.get("k_groups", 2), "k_groups", 2)
+        out["design"] = _method(options.get("design", "one_way"), ANOVA_DESIGNS, "design")
+        out["n_measures"] = _as_count(options.get("n_measures", 1), "n_measures", 1)
+        rho = _as_number(options.get("rho", 0.5), "rho")
+        if not -1 < rho < 1:
+            raise InputError(f"rho: the correlation among repeated measures must be in (-1, 1), got {rho}")
+        out["rho"] = rho
+        eps = _as_number(options.get("epsilon", 1.0), "epsilon", minimum=0, strict=True)
+        if eps > 1:
+            raise InputError(f"epsilon: the sphericity correction must be in (0, 1], got {eps}")
+        out["epsilon"] = eps
+        out["effect_measure"] = _method(options.get("effect_measure", "f"), ("f", "eta_squared"), "effect_measure")
+        if out["design"] != "one_way" and out["n_measures"] < 2:
+            raise InputError(f"n_measures: a {out['design']} design needs at least 2 repeated measures")
+    return out
+
+
+def _exact_r_power(rho: float, n: int, alpha: float, two_sided: bool) -> float:
+    """P(reject H0: rho = 0) of the t test of r when the sample comes from a bivariate normal with
+    correlation ``rho``: the exact density of r (Hotelling 1953's hypergeometric form) integrated
+    beyond the critical r of the null t distribution."""
+    from scipy import integrate, special
+
+    df = n - 2
+    tc = sps.t.ppf(1 - alpha / 2 if two_sided else 1 - alpha, df)
+    rc = tc / np.sqrt(tc ** 2 + df)
+    log_c = (np.log(n - 2) + special.gammaln(n - 1) - 0.5 * np.log(2 * np.pi) - special.gammaln(n - 0.5)
+             + (n - 1) / 2 * np.log1p(-rho ** 2))
+
+    def density(r):
+        return np.exp(log_c + (n - 4) / 2 * np.log1p(-r ** 2) - (n - 1.5) * np.log1p(-rho * r)) \
+            * special.hyp2f1(0.5, 0.5, n - 0.5, (1 + rho * r) / 2)
+
+    upper = integrate.quad(density, rc, 1, epsabs=1e-12, limit=200)[0]
+    lower = integrate.quad(density, -1, -rc, epsabs=1e-12, limit=200)[0] if two_sided else 0.0
+    return float(min(1.0, upper + lower))
+
+
+def _nct_tail(tc: float, df: float, nc: float) -> float:
+    """P(T' > tc) of the noncentral t, from whichever of scipy's sf / cdf is defined."""
+    p = sps.nct.sf(tc, df, nc)
+    if not np.isfinite(p):
+        p = 1.0 - sps.nct.cdf(tc, df, nc)
+    if not np.isfinite(p):
+        raise InputError(f"power: the noncentral t (df {df:g}, nc {nc:.3g}) could not be evaluated")
+    return float(p)
+
+
+def _power(effect: float, n: int, kind: str, o: dict) -> float:
+    """Power for one (effect, n) after checks; n per group (two_sample, anova) or in all (correlation)."""
+    alpha, two_sided = o["alpha"], o["alternative"] == "two-sided"
+    if kind == "two_sample":
+        n1, n2 = n, n * o["ratio"]
+        df = n1 + n2 - 2
+        nc = effect * np.sqrt(n1 * n2 / (n1 + n2))
+        tc = sps.t.ppf(1 - alpha / 2 if two_sided else 1 - alpha, df)
+        major = _nct_tail(tc, df, nc)
+        # the other tail (d >= 0 here): P(T' < -tc) = P(T' > tc | -nc); scipy's nct returns NaN for
+        # some far-tail values, where the tail is below 1e-15 anyway
+        minor = float(np.nan_to_num(sps.nct.sf(tc, df, -nc), nan=0.0)) if two_sided else 0.0
+        return float(min(1.0, major + minor))
+    if kind == "correlation":
+        if o["method"] == "exact":
+            return _exact_r_power(effect, n, alpha, two_sided)
+        z, zc = np.arctanh(effect) * np.sqrt(n - 3), sps.norm.ppf(1 - alpha / 2 if two_sided else 1 - alpha)
+        return float(sps.norm.sf(zc - z) + (sps.norm.cdf(-zc - z) if two_sided else 0.0))
+    f = f_from_eta_squared(effect) if o["effect_measure"] == "eta_squared" and effect > 0 else effect
+    k, m, rho, eps, design = o["k_groups"], o["n_measures"], o["rho"], o["epsilon"], o["design"]
+    total = n * k
+    if design == "one_way":
+        lam, df1, df2 = f ** 2 * total, k - 1, total - k
+    elif design == "mixed_between":
+        lam, df1, df2 = f ** 2 * total * m / (1 + (m - 1) * rho), k - 1, total - k
+    else:
+        lam = f ** 2 * total * m * eps / (1 - rho)
+        df1 = ((m - 1) if design == "mixed_within" else (k - 1) * (m - 1)) * eps
+        df2 = (total - k) * (m - 1) * eps
+    fc = sps.f.ppf(1 - alpha, df1, df2)
+    if lam == 0:                     # scipy's ncf is wrong at nc = 0 (gave -0.95 for alpha 0.05)
+        return float(alpha)
+    p = float(sps.ncf.sf(fc, df1, df2, lam))
+    if not 0 <= p <= 1:
+        raise InputError(f"power: the noncentral F (df {df1:g}, {df2:g}, nc {lam:.3g}) could not be evaluated")
+    return p
+
+
+def _check_effect(effect, kind: str, o: dict) -> float:
+    e = _as_number(effect, "effect")
+    if kind == "correlation" and not -1 < e < 1:
+        raise InputError(f"effect: a correlation must be in (-1, 1), got {e}")
+    if kind == "anova":
+        if e < 0 or (o["effect_measure"] == "eta_squared" and e >= 1):
+            raise InputError(f"effect: Cohen's f must be >= 0 (eta squared in [0, 1)), got {e}")
+    if kind == "two_sample":
+        e = abs(e) if o["alternative"] == "two-sided" else e
+    if kind == "correlation" and o["alternative"] == "two-sided":
+        e = abs(e)
+    return e
+
+
+def _min_n(kind: str, o: dict) -> int:
+    if kind == "correlation":
+        return 4
+    return 2
+
+
+def power(effect, n, kind: str = "two_sample", alpha: float = 0.05, alternative: str = "two-sided",
+          **options) -> float:
+    """Statistical power of a test of ``effect`` with ``n`` subjects (exact noncentral distributions).
+
+    * ``"two_sample"``: Student's two-sample t test of Cohen's d, ``n`` per group (``ratio``: the
+      second group has ``ratio * n``); power from the noncentral t with ``nc = d sqrt(n1 n2 /
+      (n1 + n2))``, both tails.
+    * ``"correlation"``: the test of r = 0, ``n`` pairs in all; ``method="exact"`` (default): the
+      exact density of the sample r of a bivariate normal with correlation r integrated beyond the
+      critical r of the t test (n = 782, 84, 29 for r = 0.1, 0.3, 0.5 at power 0.8: Cohen's Table
+      3.4.1 prints 783, 85, 28); ``"fisher_z"``: ``atanh(r) sqrt(n - 3)`` against the normal
+      (783, 85, 30).
+    * ``"anova"``: the F test of Cohen's f (``effect_measure="eta_squared"`` to give eta squared),
+      ``n`` per group of ``k_groups``; ``design="one_way"``: ``lambda = f**2 N``;
+      ``"mixed_between"``: the group effect of a mixed design with ``n_measures`` repeated measures
+      correlated ``rho``, ``lambda = f**2 N m / (1 + (m - 1) rho)``; ``"mixed_within"`` and
+      ``"mixed_interaction"``: ``lambda = f**2 N m eps / (1 - rho)`` with df scaled by the sphericity
+      correction ``epsilon`` (the noncentrality of G*Power 3, Faul et al. 2007).
+
+    Parameters
+    ----------
+    effect : float
+        d, r, or f (eta squared).
+    n : int
+        Per group (two_sample, anova) or in all (correlation).
+    kind : {"two_sample", "correlation", "anova"}
+    alpha : float
+        Significance level.
+    alternative : {"two-sided", "larger"}
+        Not for ANOVA.
+    **options
+        ``ratio`` (two_sample); ``method`` (correlation); ``k_groups``, ``design``,
+        ``n_measures``, ``rho``, ``epsilon``, ``effect_measure`` (anova).
+
+    Returns
+    -------
+    float
+        Probability of rejecting H0.
+
+    Raises
+    ------
+    InputError
+        Unknown kind, option or method; an effect out of range; n too small (2 per group, 4 pairs).
+
+    Examples
+    --------
+    >>> from pfdea.stats import power
+    >>> round(power(0.5, 64), 3), round(power(0.3, 84, "correlation"), 3)
+    (0.801, 0.8)
+    >>> round(power(0.25, 64, "anova", k_groups=2), 3)
+    0.801
+    """
+    o = _power_options(kind, alpha, alternative, options)
+    e = _check_effect(effect, kind, o)
+    n = _as_count(n, "n", _min_n(kind, o))
+    return _power(e, n, kind, o)
+
+
+def sample_size(effect, kind: str = "two_sample", alpha: float = 0.05, power: float = 0.8,
+                alternative: str = "two-sided", max_n: int = 10_000_000, **options) -> int:
+    """Smallest n whose power (:func:`power`) reaches ``power``: per group for ``"two_sample"`` and
+    ``"anova"``, in all for ``"correlation"``.
+
+    Checked against Cohen (1988) Tables 2.4.1 (d) and 3.4.1 (r) and statsmodels' power classes
+    (``tests/test_power.py``). Power is computed with exact noncentral t / F distributions, so for
+    d = 0.2 this gives 394 per group where Cohen's table, from an approximation, prints 393.
+
+    Parameters
+    ----------
+    effect : float
+        d, r or f (eta squared with ``effect_measure="eta_squared"``); not 0.
+    kind, alpha, alternative, **options
+        As :func:`power`.
+    power : float
+        Target power, in (alpha, 1).
+    max_n : int
+        Give up (InputError) beyond this n.
+
+    Returns
+    -------
+    int
+
+    Raises
+    ------
+    InputError
+        As :func:`power`; a zero effect; a target that ``max_n`` does not reach.
+
+    Examples
+    --------
+    >>> from pfdea.stats import sample_size
+    >>> sample_size(0.5), sample_size(0.8), sample_size(0.3, "correlation")
+    (64, 26, 84)
+    >>> sample_size(0.1, "anova", effect_measure="eta_squared", k_groups=2)
+    37
+    """
+    o = _power_options(kind, alpha, alternative, options)
+    e = _check_effect(effect, kind, o)
+    target = _as_number(power, "power", minimum=0, strict=True)
+    if not o["alpha"] < target < 1:
+        raise InputError(f"power: must be between alpha ({o['alpha']}) and 1, got {target}")
+    if e == 0 or (kind != "anova" and e < 0):
+        raise InputError(f"effect: {effect!r} cannot be detected (zero, or against the one-sided alternative)")
+    lo = _min_n(kind, o)
+    if _power(e, lo, kind, o) >= target:
+        return lo
+    hi = lo
+    while _power(e, hi, kind, o) < target:     # power rises with n: bracket, then bisect
+        lo, hi = hi, hi * 2
+        if hi > max_n:
+            raise InputError(f"effect: {effect!r} needs more than max_n = {max_n} subjects for power {target}")
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        lo, hi = (mid, hi) if _power(e, mid, kind, o) < target else (lo, mid)
+    return int(hi)
+
+
+def power_curve(effect, n_values, kind: str = "two_sample", alpha: float = 0.05, **options) -> pd.DataFrame:
+    """Power at each n of ``n_values`` (a table for a power-versus-n figure): columns ``n, power``.
+
+    Examples
+    --------
+    >>> from pfdea.stats import power_curve
+    >>> power_curve(0.8, [10, 26, 40]).round(3).values.tolist()
+    [[10.0, 0.395], [26.0, 0.807], [40.0, 0.942]]
+    """
+    ns = _as_vector(n_values, "n_values", min_n=1)
+    return pd.DataFrame({"n": ns.astype(int), "power": [power(effect, int(n), kind, alpha, **options) for n in ns]})

@@ -203,3 +203,62 @@ def test_patella_pose_matches_phantom_pf_pose():
 def test_unknown_subject_rejected():
     with pytest.raises(ValueError, match="unknown subjects"):
         pc.cohort(seed=5, ids=["s99"])
+
+
+# ----------------------------------------------------------------------------- symptoms (issue 24)
+def test_symptom_rule_keeps_table_5_3_group_means():
+    """At the groups' mean severities the rule's expected scores are Table 5.3's means (the
+    transcribed table, an independent reference), and a large cohort's group means follow."""
+    from pfdea.datasets import dissertation_table
+    ref = dissertation_table("5.3").set_index("measure")
+    sev = pc.SYMPTOM_RULE["severity"]
+    expected = pc.symptom_means([sev["control"]["mean"], sev["oa"]["mean"]])
+    for k in ("womac_pain", "womac_stiffness", "womac_physical_function", "adls"):
+        np.testing.assert_allclose(expected[k], [ref.loc[k, "control_mean"], ref.loc[k, "oa_mean"]], atol=1e-5)
+    # WOMAC total = sum of the sub-scores (its printed means, 0.7 and 6.6, are not their sums' 0.8, 6.6)
+    np.testing.assert_allclose(expected.womac_total, expected[["womac_pain", "womac_stiffness",
+                                                               "womac_physical_function"]].sum(axis=1))
+    big = pc.cohort_table(0, 2011)
+    for k in ("womac_pain", "womac_stiffness", "adls"):
+        for g in ("control", "oa"):
+            x = big.loc[big.group == g, k]
+            assert abs(x.mean() - ref.loc[k, f"{g}_mean"]) < 4 * x.std() / np.sqrt(len(x)), (k, g)
+
+
+def test_scores_regressed_on_the_latent_severity_recover_the_rule():
+    """The generator's test: regressing each score on the generator's own severity recovers the
+    rule's slope within its 95 % CI (HC3: the Poisson / gamma noise grows with the mean), for the
+    default 11 and, without selection, for 2000 extra subjects (the pooled slope, and the coverage
+    over 10 blocks of 200); a slope 20 % off is outside the pooled CI."""
+    from pfdea.stats import regression
+    rules = pc.SYMPTOM_RULE["scores"]
+    t = pc.cohort_table(0, severity=True)                # the 11 of data/raw (seed 0)
+    for k in pc.SYMPTOM_SCORES:
+        fit = regression(t, k, "severity", cov_type="HC3").term("severity")
+        assert fit.ci_low <= rules[k]["slope"] <= fit.ci_high, (k, fit.estimate)
+    extra = pc.cohort_table(0, 2011, severity=True).iloc[11:]     # one draw each, no selection
+    covered = 0
+    for k in pc.SYMPTOM_SCORES:
+        fit = regression(extra, k, "severity", cov_type="HC3").term("severity")
+        assert fit.ci_low <= rules[k]["slope"] <= fit.ci_high, (k, fit.estimate, rules[k]["slope"])
+        assert not fit.ci_low <= 0.8 * rules[k]["slope"] <= fit.ci_high, k
+        for b in range(10):
+            f = regression(extra.iloc[200 * b:200 * (b + 1)], k, "severity", cov_type="HC3").term("severity")
+            covered += f.ci_low <= rules[k]["slope"] <= f.ci_high
+    assert covered >= 0.85 * 10 * len(pc.SYMPTOM_SCORES)
+
+
+def test_severity_is_stated_and_shapes_the_knee(written):
+    c, root = written
+    doc = json.loads((root / "phantom.json").read_text())
+    assert doc["parameters"]["symptom_rule"] == json.loads(json.dumps(pc.SYMPTOM_RULE))
+    sev = pc.latent_severity(3)
+    subjects = pd.read_csv(root / "subjects.csv")
+    assert "severity" not in subjects.columns          # a real cohort has no such column
+    for sid in IDS:
+        s = doc["truth"][sid]["severity"]
+        assert s == pytest.approx(sev[sid], abs=1e-9) and c[sid].severity == pytest.approx(s, abs=1e-9)
+        thinning = doc["truth"][sid]["shape"]["superolateral_thinning"]
+        assert abs(thinning - float(pc.severity_thinning(s))) <= 0.02 + 1e-12
+    # OA more severe than control, and the OA knee thinner laterally (the severity drives both)
+    assert sev["s03"] > sev["s04"]

@@ -3,15 +3,16 @@
 Each aim lives in its own module, which exposes ``build(raw_dir, params) -> StudyTables``
 (:mod:`pfdea.aims.tables`); its tables are saved, with provenance, by ``StudyTables.save``:
 
-======================  ==================================================  ========
-module                  reproduces                                          notebook
-======================  ==================================================  ========
-:mod:`pfdea.datasets`   the dissertation's published statistics (tables)    00
-:mod:`pfdea.aims.repeatability`  Aim 1: rig repeatability (Tables 3.1-3.3)       01
-:mod:`pfdea.aims.validation` Aim 2: model building and film validation (ch. 4)   02, 03
-:mod:`pfdea.aims.gait`       Aim 3: the gait cohort (ch. 5, App. D)              04
-:mod:`pfdea.aims.sensitivity`  Appendix C and kinematic uncertainty              05
-======================  ==================================================  ========
+===============================  ==================================================  ========
+module                           reproduces                                          notebook
+===============================  ==================================================  ========
+:mod:`pfdea.datasets`            the dissertation's published statistics (tables)    00
+:mod:`pfdea.aims.repeatability`  Aim 1: rig repeatability (Tables 3.1-3.3)           01
+:mod:`pfdea.aims.validation`     Aim 2: model building and film validation (ch. 4)   02, 03
+:mod:`pfdea.aims.gait`           Aim 3: the gait cohort (ch. 5, App. D)              04
+:mod:`pfdea.aims.sensitivity`    Appendix C and kinematic uncertainty                05
+:mod:`pfdea.aims.symptoms`       Aim 3's open questions: stress vs symptoms, power   09
+===============================  ==================================================  ========
 """
 from __future__ import annotations
 
@@ -31,6 +32,7 @@ STEPS = (
     ("sensitivity", "specimens"),
     ("seating", "specimens"),
     ("lesions", "cohort"),
+    ("symptoms", "cohort"),
 )
 
 

@@ -13,14 +13,27 @@ Everything is **synthetic** (``"synthetic": true`` in ``phantom.json``).
 
 How it is made
 --------------
-* **Subjects**: ids, groups and sizes of Table D.1; demographics and clinical scores drawn per group
-  to resemble Tables 5.2-5.3 (of many seeded candidate draws the one whose mean and SD are closest
-  to the table is kept; WOMAC totals are the sums of the sub-scores, total ROM = flexion +
-  extension ROM, BMI from height and weight).
+* **Subjects**: ids, groups and sizes of Table D.1; demographics drawn per group to resemble
+  Tables 5.2-5.3 (of many seeded candidate draws the one whose mean and SD are closest to the
+  table is kept; total ROM = flexion + extension ROM, BMI from height and weight).
+* **Symptoms follow a stated latent severity** (:data:`SYMPTOM_RULE`, issue 24): each subject has a
+  severity ``s >= 0`` (gamma distributed per group: control mean 0.05, OA mean 1.0), which drives
+  the clinical scores and shapes the knee. WOMAC pain, stiffness and physical function are
+  Poisson counts with mean ``a + b s`` (so a WOMAC total, their sum, has mean
+  ``sum(a) + sum(b) s``); ADLS is ``70 - D``, D gamma distributed with mean ``a + b s`` and
+  variance ``6 (a + b s)``. The intercepts and slopes are solved from Table 5.3's group means at
+  the two groups' mean severities, so the expected group means are the table's; for the 11 the
+  candidate draw whose score means and SDs are closest to the table is kept (as above), extra
+  subjects (``n_subjects`` > 11) take one draw each. The same ``s`` sets the superior-lateral
+  patellar thinning (``0.85 (1 - exp(-s / 0.45))`` +/- 0.02) and adds ``2 deg x (s - group mean)``
+  of lateral patellar tilt. The rule and every subject's ``s`` are written to ``phantom.json``
+  (``parameters.symptom_rule``, ``truth[<id>].severity``); subjects.csv does not hold ``s`` (a
+  real cohort has no such column): :func:`latent_severity` gives it.
 * **Knees**: the parametric knee of :mod:`pfdea.synth.specimens` (``KneeShape`` varied per subject: size
   with height, facet heights, thickness). OA knees have thinner cartilage and a near
-  full-thickness superior-lateral patellar lesion (``superolateral_thinning`` 0.6-0.85), i.e.
-  thinner and partly missing lateral-facet cartilage. Left knees are mirror images (x -> -x).
+  full-thickness superior-lateral patellar lesion (``superolateral_thinning`` from the severity,
+  about 0.5-0.85 in OA, under 0.3 in controls), i.e. thinner and partly missing lateral-facet
+  cartilage. Left knees are mirror images (x -> -x).
 * **CT**: the same bones meshed at another edge length (a different triangulation), displaced
   along their normals by smooth segmentation noise (RMS about 0.5 mm, scaled per subject and bone
   by the Table D.1 shape-matching error) plus 0.1 mm white noise, in an arbitrary CT frame (random
@@ -63,7 +76,9 @@ from pfdea.synth import specimens as _phantom
 from pfdea.errors import InputError
 
 __all__ = ["Cohort", "Subject", "Trial", "cohort", "write_cohort", "subjects_table", "cohort_table", "write_stl",
-           "extra_subject_id", "CONTROL_IDS", "OA_IDS", "FEMUR_LANDMARKS", "PATELLA_LANDMARKS", "MR_MESHES", "CT_MESHES", "GAIT"]
+           "extra_subject_id", "latent_severity", "symptom_means", "severity_thinning", "SYMPTOM_RULE",
+           "SYMPTOM_SCORES", "CONTROL_IDS", "OA_IDS", "FEMUR_LANDMARKS", "PATELLA_LANDMARKS", "MR_MESHES",
+           "CT_MESHES", "GAIT"]
 
 #: Subject ids of Table D.1 (dissertation ids, prefixed "s").
 CONTROL_IDS = ("s04", "s07", "s19", "s24", "s28", "s30")
@@ -90,6 +105,99 @@ TABLE_5_2_5_3 = {
     "extension_rom": ((5.1, 5.1), (-3.0, 5.9)),
     "total_rom": ((141.7, 7.9), (123.5, 14.2)),
 }
+#: The clinical scores that follow the latent severity (:data:`SYMPTOM_RULE`).
+SYMPTOM_SCORES = ("womac_pain", "womac_stiffness", "womac_physical_function", "womac_total", "adls")
+
+
+def _symptom_rule() -> dict:
+    """The stated rule (JSON-serialisable): severity per group, and per score its law, intercept a
+    and slope b, solved from Table 5.3's group means at the groups' mean severities."""
+    sev = {"control": {"mean": 0.05, "sd": 0.05}, "oa": {"mean": 1.0, "sd": 0.35}}
+    m_c, m_o = sev["control"]["mean"], sev["oa"]["mean"]
+    scores = {}
+    for k in ("womac_pain", "womac_stiffness", "womac_physical_function"):
+        (c, _), (o, _) = TABLE_5_2_5_3[k]
+        b = (o - c) / (m_o - m_c)
+        scores[k] = {"law": "poisson", "intercept": round(c - b * m_c, 6), "slope": round(b, 6)}
+    scores["womac_total"] = {"law": "sum of womac_pain, womac_stiffness, womac_physical_function",
+                             "intercept": round(sum(scores[k]["intercept"] for k in scores), 6),
+                             "slope": round(sum(scores[k]["slope"] for k in scores), 6)}
+    (c, _), (o, _) = TABLE_5_2_5_3["adls"]
+    b = ((70 - o) - (70 - c)) / (m_o - m_c)
+    deficit = {"intercept": round((70 - c) - b * m_c, 6), "slope": round(b, 6), "variance_per_mean": 6.0}
+    scores["adls"] = {"law": "70 - D, D ~ gamma(mean a_D + b_D s, variance 6 (a_D + b_D s)), rounded to 0.1",
+                      "intercept": round(70 - deficit["intercept"], 6), "slope": -deficit["slope"],
+                      "deficit": deficit}
+    return {
+        "latent": "severity s >= 0 per subject, gamma distributed with the group's mean and SD",
+        "severity": sev,
+        "scores": scores,
+        "expected_score": "E[score | s] = intercept + slope * s (WOMAC counts rounded by their law, "
+                          "ADLS to 0.1); intercept and slope solved from Table 5.3's control and OA "
+                          "means at the two severity means",
+        "selection": "the 11 of Table D.1: of 20000 seeded candidate draws per group (severities and "
+                     "noise together) the one whose score means and SDs are closest to Table 5.3 "
+                     "(preferring draws with every mean within 0.25 SD and every SD within 40 %); "
+                     "extra subjects: one draw each",
+        "knee": {"superolateral_thinning": "0.85 * (1 - exp(-s / 0.45)) + 0.04 * (u - 0.5), u ~ U(0, 1)",
+                 "patellar_tilt_deg_per_severity": 2.0,
+                 "tilt": "+ 2 deg (lateral) per unit of s - group mean severity, on the subject's tilt offset"},
+    }
+
+
+#: The stated rule that makes the symptoms: latent severity, scores, knee (written to phantom.json).
+SYMPTOM_RULE = _symptom_rule()
+#: Candidate draws of the 11's severities and scores (per group) of which the closest to Table 5.3 is kept.
+SYMPTOM_CANDIDATES = 20000
+#: Lateral patellar tilt (deg) per unit of severity above the group's mean severity.
+TILT_PER_SEVERITY_DEG = SYMPTOM_RULE["knee"]["patellar_tilt_deg_per_severity"]
+
+
+def symptom_means(severity) -> pd.DataFrame:
+    """Expected clinical scores at given severities, by :data:`SYMPTOM_RULE`: one column per score
+    of :data:`SYMPTOM_SCORES`.
+
+    Examples
+    --------
+    >>> symptom_means([0.05, 1.0]).round(2).values.tolist()
+    [[0.3, 0.2, 0.3, 0.8, 66.8], [1.6, 3.4, 1.6, 6.6, 57.4]]
+    """
+    s = np.asarray(severity, dtype=float)
+    rule = SYMPTOM_RULE["scores"]
+    return pd.DataFrame({k: rule[k]["intercept"] + rule[k]["slope"] * s for k in SYMPTOM_SCORES})
+
+
+def severity_thinning(severity, u=0.5):
+    """Superior-lateral patellar thinning of a knee of given severity (``u``: the subject's uniform
+    jitter draw; 0.5 = none), by :data:`SYMPTOM_RULE`.
+
+    Examples
+    --------
+    >>> [round(float(severity_thinning(s)), 2) for s in (0.05, 0.4, 1.0)]
+    [0.09, 0.5, 0.76]
+    """
+    return 0.85 * (1.0 - np.exp(-np.asarray(severity, float) / 0.45)) + 0.04 * (np.asarray(u, float) - 0.5)
+
+
+def _severity_draws(rng, group: str, size) -> np.ndarray:
+    sev = SYMPTOM_RULE["severity"][group]
+    shape, scale = (sev["mean"] / sev["sd"]) ** 2, sev["sd"] ** 2 / sev["mean"]
+    return rng.gamma(shape, scale, size)
+
+
+def _symptom_draws(rng, severity: np.ndarray) -> dict:
+    """Scores of :data:`SYMPTOM_SCORES` drawn by the rule at the given severities (any shape)."""
+    rule = SYMPTOM_RULE["scores"]
+    out = {k: rng.poisson(rule[k]["intercept"] + rule[k]["slope"] * severity).astype(float)
+           for k in ("womac_pain", "womac_stiffness", "womac_physical_function")}
+    out["womac_total"] = out["womac_pain"] + out["womac_stiffness"] + out["womac_physical_function"]
+    d = rule["adls"]["deficit"]
+    mean = d["intercept"] + d["slope"] * severity
+    deficit = rng.gamma(mean / d["variance_per_mean"], d["variance_per_mean"])
+    out["adls"] = np.round(np.maximum(70.0 - deficit, 0.0), 1)
+    return out
+
+
 #: Number of women per group (Table 5.2: 2 of 6, 2 of 5).
 FEMALES = {"control": 2, "oa": 2}
 #: Landmark names (App. D: 7 femur, 6 patella); the femur also carries the two shaft points.
@@ -158,7 +266,8 @@ class Trial:
 
 @dataclass
 class Subject:
-    """One phantom subject: geometry (MR and CT), landmarks, true MR->CT transforms and trials."""
+    """One phantom subject: geometry (MR and CT), landmarks, true MR->CT transforms, trials and the
+    latent severity that drove its symptoms and shaped its knee (:data:`SYMPTOM_RULE`)."""
 
     id: str
     group: str
@@ -170,6 +279,7 @@ class Subject:
     landmarks_ct: dict
     T_ct_mr: dict
     trials: list
+    severity: float = float("nan")
 
 
 @dataclass
@@ -204,7 +314,12 @@ def _moment_error(x, mean, sd):
     return (np.abs(x.mean(-1) - mean) + np.abs(x.std(-1, ddof=1) - sd)) / sd
 
 
-def _group_table(rng, group: str, ids, n_cand: int = 3000) -> pd.DataFrame:
+def _outside(x, mean, sd):
+    """10 for each candidate whose mean is more than 0.25 SD off or whose SD is off by more than 40 %."""
+    return 10.0 * ((np.abs(x.mean(-1) - mean) > 0.25 * sd) | (np.abs(x.std(-1, ddof=1) / sd - 1) > 0.4))
+
+
+def _group_table(rng, group: str, ids, n_cand: int = 3000, seed: int = 0) -> pd.DataFrame:
     n, g = len(ids), (0 if group == "control" else 1)
     stats = {k: v[g] for k, v in TABLE_5_2_5_3.items()}
     # blocks of measures drawn with one candidate index, so derived columns match too
@@ -216,14 +331,17 @@ def _group_table(rng, group: str, ids, n_cand: int = 3000) -> pd.DataFrame:
     out = {"height": height[i], "weight": weight[i], "bmi": bmi[i]}
     age = np.round(_candidates(rng, n_cand, n, *stats["age"]))
     out["age"] = age[np.argmin(_moment_error(age, *stats["age"]))]
-    sub = {k: np.round(_candidates(rng, n_cand, n, *stats[k], lo=0.0))
-           for k in ("womac_physical_function", "womac_pain", "womac_stiffness")}
-    total = sum(sub.values())
-    i = np.argmin(sum(_moment_error(x, *stats[k]) for k, x in sub.items())
-                  + _moment_error(total, *stats["womac_total"]))
-    out.update({k: x[i] for k, x in sub.items()}, womac_total=total[i])
-    adls = np.round(_candidates(rng, n_cand, n, *stats["adls"], hi=70.0), 1)
-    out["adls"] = adls[np.argmin(_moment_error(adls, *stats["adls"]))]
+    # The clinical scores come from the latent severity (SYMPTOM_RULE), drawn from their own stream.
+    # This stream still makes the per-group score draws of the generator before issue 24 (unused),
+    # so that every measure drawn after them (strength, ROM, sex, side) keeps its value.
+    for k in ("womac_physical_function", "womac_pain", "womac_stiffness"):
+        _candidates(rng, n_cand, n, *stats[k], lo=0.0)
+    _candidates(rng, n_cand, n, *stats["adls"], hi=70.0)
+    sym_rng = np.random.default_rng([int(seed), 4, g])
+    sev = _severity_draws(sym_rng, group, (SYMPTOM_CANDIDATES, n))
+    scores = _symptom_draws(sym_rng, sev)
+    i = np.argmin(sum(_moment_error(scores[k], *stats[k]) + _outside(scores[k], *stats[k]) for k in SYMPTOM_SCORES))
+    out.update({k: scores[k][i] for k in SYMPTOM_SCORES}, severity=sev[i])
     strength = np.round(_candidates(rng, n_cand, n, *stats["knee_extension_strength"], lo=0.05), 2)
     out["knee_extension_strength"] = strength[np.argmin(_moment_error(strength, *stats["knee_extension_strength"]))]
     flex = np.round(_candidates(rng, n_cand, n, *stats["flexion_rom"], hi=155.0), 1)
@@ -240,7 +358,7 @@ def _group_table(rng, group: str, ids, n_cand: int = 3000) -> pd.DataFrame:
                           "female": female})
     for k in ("height", "weight", "bmi", "womac_total", "womac_physical_function", "womac_pain",
               "womac_stiffness", "adls", "knee_extension_strength", "flexion_rom", "extension_rom",
-              "total_rom"):
+              "total_rom", "severity"):
         table[k] = out[k]
     for k in ("womac_total", "womac_physical_function", "womac_pain", "womac_stiffness"):
         table[k] = table[k].astype(int)
@@ -261,9 +379,41 @@ def subjects_table(seed: int = 0) -> pd.DataFrame:
     >>> t.group.value_counts().to_dict()
     {'control': 6, 'oa': 5}
     """
+    return _table_with_severity(seed).drop(columns="severity")
+
+
+def _table_with_severity(seed: int = 0, n_subjects: int | None = None) -> pd.DataFrame:
+    """The subjects table with the latent ``severity`` column (:func:`cohort_table` without ``n``
+    checks repeated; the index as there)."""
     rng = np.random.default_rng([int(seed), 0])
-    return pd.concat([_group_table(rng, "control", CONTROL_IDS), _group_table(rng, "oa", OA_IDS)],
-                     ignore_index=True)
+    table = pd.concat([_group_table(rng, "control", CONTROL_IDS, seed=int(seed)),
+                       _group_table(rng, "oa", OA_IDS, seed=int(seed))], ignore_index=True)
+    if n_subjects is None:
+        return table
+    if isinstance(n_subjects, bool) or not isinstance(n_subjects, (int, np.integer)) or n_subjects < 4:
+        raise InputError(f"n_subjects: {n_subjects!r} must be an integer >= 4 (two per group at least)")
+    n = int(n_subjects)
+    if n <= len(table):
+        order = [x for pair in zip(CONTROL_IDS, OA_IDS) for x in pair] + list(CONTROL_IDS[len(OA_IDS):])
+        return table[table.id.isin(order[:n])]
+    extra = pd.DataFrame([_extra_row(int(seed), k) for k in range(len(table) + 1, n + 1)],
+                         index=range(len(table) + 1, n + 1))[list(table.columns)]
+    return pd.concat([table, extra])
+
+
+def latent_severity(seed: int = 0, n_subjects: int | None = None) -> pd.Series:
+    """The latent severity ``s`` of every subject of a cohort (index: subject id), by
+    :data:`SYMPTOM_RULE`: the generator's own variable, written to ``phantom.json``
+    (``truth[<id>].severity``), not to subjects.csv.
+
+    Examples
+    --------
+    >>> s = latent_severity(0)
+    >>> len(s), bool((s >= 0).all()), s.index[0]
+    (11, True, 's04')
+    """
+    table = _table_with_severity(int(seed), n_subjects)
+    return pd.Series(table.severity.to_numpy(), index=table.id.to_numpy(), name="severity")
 
 
 #: Prefix of the ids of subjects past the 11 of Table D.1 (``n_subjects`` > 11): p0012, p0013, ...
@@ -297,20 +447,31 @@ def _extra_row(seed: int, k: int) -> dict:
     st = {m: v[g] for m, v in TABLE_5_2_5_3.items()}
     one = lambda m, **b: float(_candidates(rng, 1, 1, *st[m], **b)[0, 0])   # noqa: E731
     height, weight = round(one("height"), 1), round(one("weight", lo=40.0), 1)
-    sub = {m: round(one(m, lo=0.0)) for m in ("womac_physical_function", "womac_pain", "womac_stiffness")}
+    for m in ("womac_physical_function", "womac_pain", "womac_stiffness"):   # pre-issue-24 draws, unused:
+        one(m, lo=0.0)                                                      # later measures keep their values
     flex, ext = round(one("flexion_rom", hi=155.0), 1), round(one("extension_rom"), 1)
     n_group = len(CONTROL_IDS) if group == "control" else len(OA_IDS)
-    return {"id": extra_subject_id(k), "group": group,
-            "side": "L" if rng.random() < 5 / 11 else "R", "age": round(one("age")),
-            "female": int(rng.random() < FEMALES[group] / n_group), "height": height, "weight": weight,
-            "bmi": round(weight / (height / 100) ** 2, 1), "womac_total": sum(sub.values()), **sub,
-            "adls": round(one("adls", hi=70.0), 1),
-            "knee_extension_strength": round(one("knee_extension_strength", lo=0.05), 2),
-            "flexion_rom": flex, "extension_rom": ext, "total_rom": round(flex + ext, 1)}
+    row = {"id": extra_subject_id(k), "group": group,
+           "side": "L" if rng.random() < 5 / 11 else "R", "age": round(one("age")),
+           "female": int(rng.random() < FEMALES[group] / n_group), "height": height, "weight": weight,
+           "bmi": round(weight / (height / 100) ** 2, 1)}
+    one("adls", hi=70.0)                                                    # pre-issue-24 draw, unused
+    row.update(knee_extension_strength=round(one("knee_extension_strength", lo=0.05), 2),
+               flexion_rom=flex, extension_rom=ext, total_rom=round(flex + ext, 1))
+    sym_rng = np.random.default_rng([int(seed), 5, int(k)])
+    severity = _severity_draws(sym_rng, group, 1)
+    scores = _symptom_draws(sym_rng, severity)
+    row.update({m: float(scores[m][0]) for m in SYMPTOM_SCORES}, severity=float(severity[0]))
+    for m in ("womac_total", "womac_physical_function", "womac_pain", "womac_stiffness"):
+        row[m] = int(row[m])
+    return row
 
 
-def cohort_table(seed: int = 0, n_subjects: int | None = None) -> pd.DataFrame:
+def cohort_table(seed: int = 0, n_subjects: int | None = None, severity: bool = False) -> pd.DataFrame:
     """subjects.csv of a cohort of ``n_subjects`` (default: the 11 of Table D.1).
+
+    ``severity=True`` adds the generator's latent ``severity`` column (:data:`SYMPTOM_RULE`; it is
+    not written to subjects.csv).
 
     Up to 11 subjects are taken from the 11 of Table D.1, controls and OA alternately
     (s04, s03, s07, s06, ...; same rows as :func:`subjects_table`); past 11, subjects
@@ -326,18 +487,8 @@ def cohort_table(seed: int = 0, n_subjects: int | None = None) -> pd.DataFrame:
     >>> cohort_table(0, 4).id.tolist()
     ['s04', 's07', 's03', 's06']
     """
-    table = subjects_table(int(seed))
-    if n_subjects is None:
-        return table
-    if isinstance(n_subjects, bool) or not isinstance(n_subjects, (int, np.integer)) or n_subjects < 4:
-        raise InputError(f"n_subjects: {n_subjects!r} must be an integer >= 4 (two per group at least)")
-    n = int(n_subjects)
-    if n <= len(table):
-        order = [x for pair in zip(CONTROL_IDS, OA_IDS) for x in pair] + list(CONTROL_IDS[len(OA_IDS):])
-        return table[table.id.isin(order[:n])]
-    extra = pd.DataFrame([_extra_row(int(seed), k) for k in range(len(table) + 1, n + 1)],
-                         index=range(len(table) + 1, n + 1))[list(table.columns)]
-    return pd.concat([table, extra])
+    table = _table_with_severity(int(seed), n_subjects)
+    return table if severity else table.drop(columns="severity")
 
 
 def _d1_error(sid: str, seed: int) -> tuple:
@@ -352,7 +503,8 @@ def _d1_error(sid: str, seed: int) -> tuple:
 
 # ------------------------------------------------------------------------------------ shapes
 def _subject_shape(row, rng):
-    """A right-knee KneeShape varied for one subject (size with height; OA: thin lateral cartilage)."""
+    """A right-knee KneeShape varied for one subject (size with height; OA: thin lateral cartilage;
+    superior-lateral thinning from the latent severity, :data:`SYMPTOM_RULE`)."""
     base = _phantom.KneeShape()
     k = float(np.clip(row["height"] / 175.0, 0.92, 1.08)) * rng.normal(1.0, 0.02)
     jitter = lambda sd: float(rng.normal(1.0, sd))  # noqa: E731
@@ -369,7 +521,7 @@ def _subject_shape(row, rng):
         patella_ridge_u_mm=base.patella_ridge_u_mm + float(rng.normal(0, 0.4)),
         femur_thickness_mm=base.femur_thickness_mm * jitter(0.05) * (0.88 if oa else 1.0),
         patella_thickness_mm=base.patella_thickness_mm * jitter(0.05) * (0.85 if oa else 1.0),
-        superolateral_thinning=float(rng.uniform(0.6, 0.85) if oa else rng.uniform(0.0, 0.12)),
+        superolateral_thinning=float(severity_thinning(row["severity"], rng.uniform())),
     )
 
 
@@ -557,6 +709,8 @@ def _make_subject(row, seed: int, index: int) -> Subject:
     # kinematics
     offsets = {"flexion": rng.normal(0, 2.0), "ir": rng.normal(0, 1.0), "tilt": rng.normal(0, 1.0),
                "load": rng.uniform(0.8, 1.2), "timing": rng.normal(0, 0.04)}
+    # the latent severity tilts the patella laterally (SYMPTOM_RULE; centred: group tilt unchanged)
+    offsets["tilt"] += TILT_PER_SEVERITY_DEG * (row["severity"] - SYMPTOM_RULE["severity"][group]["mean"])
     depth_ref = _phantom.pf_pose(shape, 20.0, "neutral")["depth_mm"]
     trials = []
     for k in (1, 2, 3):
@@ -601,7 +755,7 @@ def _make_subject(row, seed: int, index: int) -> Subject:
                                 heel_contact=tr["hc"], end_loading_response=tr["end"], truth=truth))
     return Subject(id=sid, group=group, side=side, shape=dataclasses.replace(shape, side=side),
                    mr=mr, ct=ct, landmarks_mr=lm_mr, landmarks_ct=lm_ct, T_ct_mr=T_ct_mr,
-                   trials=out_trials)
+                   trials=out_trials, severity=float(row["severity"]))
 
 
 def cohort(seed: int = 0, ids=None, n_subjects: int | None = None) -> Cohort:
@@ -629,7 +783,7 @@ def cohort(seed: int = 0, ids=None, n_subjects: int | None = None) -> Cohort:
     >>> c.subjects.group.value_counts().to_dict(), len(c["s04"].trials)
     ({'control': 1}, 3)
     """
-    table = cohort_table(int(seed), n_subjects)
+    table = _table_with_severity(int(seed), n_subjects)
     if ids is not None:
         ids = list(ids)
         unknown = sorted(set(ids) - set(table.id))
@@ -637,7 +791,8 @@ def cohort(seed: int = 0, ids=None, n_subjects: int | None = None) -> Cohort:
             raise InputError(f"cohort(ids): unknown subjects {unknown}; known: {list(table.id)}")
     keep = table.id.isin(ids) if ids is not None else pd.Series(True, index=table.index)
     members = [_make_subject(row, int(seed), i) for i, row in table.iterrows() if keep[i]]
-    return Cohort(seed=int(seed), subjects=table[keep].reset_index(drop=True), members=members)
+    return Cohort(seed=int(seed), subjects=table[keep].drop(columns="severity").reset_index(drop=True),
+                  members=members)
 
 
 # ------------------------------------------------------------------------------------ writing
@@ -731,7 +886,8 @@ def write_cohort(out_dir, seed: int = 0, ids=None, cohort_obj: Cohort | None = N
         _json(d / "dsx" / "events.json", {"frame_rate_hz": FRAME_RATE_HZ, "trials": events})
         from pfdea.synth.lesions import write_lesions   # OA: full-thickness holes drilled into mr/ (issue 15)
         truth[s.id] = {"T_ct_mr": {b: [round(float(x), 9) + 0.0 for x in T.ravel()] for b, T in s.T_ct_mr.items()},
-                       "shape": dataclasses.asdict(s.shape), **write_lesions(s, d, c.seed, write_stl)}
+                       "shape": dataclasses.asdict(s.shape), "severity": round(float(s.severity), 9),
+                       **write_lesions(s, d, c.seed, write_stl)}
     from pfdea import __version__
     _json(root / "phantom.json", {
         "synthetic": True,
@@ -740,6 +896,7 @@ def write_cohort(out_dir, seed: int = 0, ids=None, cohort_obj: Cohort | None = N
         "parameters": {"gait": GAIT, "frame_rate_hz": FRAME_RATE_HZ, "mr_edge_mm": MR_EDGE_MM,
                        "bone_edge_mm": BONE_EDGE_MM, "ct_bone_edge_mm": CT_BONE_EDGE_MM,
                        "ct_noise_rms_mm": CT_NOISE_MM, "ct_white_noise_mm": CT_WHITE_NOISE_MM,
-                       "landmark_pick_noise_mm": PICK_NOISE_MM, "dsx_noise_mm_deg": DSX_NOISE},
+                       "landmark_pick_noise_mm": PICK_NOISE_MM, "dsx_noise_mm_deg": DSX_NOISE,
+                       "symptom_rule": SYMPTOM_RULE},
         "truth": truth, **({"n_subjects": int(n_subjects)} if n_subjects is not None else {})})
     return root
