@@ -5,6 +5,7 @@ Sections, run in one process so that ratios compare like with like:
 * :mod:`pfdea.bench.contact`: time per pose of each contact method against trimesh's intersector,
   and the analytic error table;
 * :mod:`pfdea.bench.kinematics`: cube-frame pose recovery and MR-to-CT ICP accuracy;
+* :mod:`pfdea.bench.explorer`: the live explorer's updates per second on the Lenhart knee;
 * further sections (:mod:`pfdea.bench.engines`, :mod:`pfdea.bench.seating`, ...) when present.
 """
 from __future__ import annotations
@@ -13,7 +14,7 @@ import importlib
 import importlib.util
 
 #: Section modules in the order they print; each has ``main()`` or ``run()``.
-SECTIONS = ("contact", "engines", "kinematics", "seating", "batch", "imaging")
+SECTIONS = ("contact", "engines", "kinematics", "seating", "batch", "imaging", "explorer")
 
 
 def main() -> None:
