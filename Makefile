@@ -6,7 +6,7 @@ PY := $(VENV)/bin/python
 STAMP := $(VENV)/.pfdea-installed
 NBVAL := --nbval --nbval-current-env --nbval-sanitize-with tests/nbval_sanitize.cfg
 
-.PHONY: setup syslibs lab phantom report test test-unit test-notebooks check-portability record bench clean
+.PHONY: setup syslibs lab phantom report test test-unit test-notebooks check-portability record bench docs docs-check clean
 
 setup: syslibs $(STAMP)
 
@@ -35,11 +35,12 @@ $(STAMP): pyproject.toml constraints.txt
 unexport PYTHONDONTWRITEBYTECODE
 
 # JupyterLab, to step through the notebooks (README); not needed to run or test the study.  It
-# listens on localhost only.  LAB_ARGS go to `jupyter lab` (e.g. --no-browser, or --allow-root).
+# listens on localhost only and opens notebooks/10_live_explorer.ipynb, the live what-if explorer
+# (the other notebooks are beside it).  LAB_ARGS go to `jupyter lab` (e.g. --no-browser, or --allow-root).
 LAB_ARGS ?=
 lab: setup
 	$(PY) -m pip install -q -c constraints.txt -e '.[dev,lab]'
-	$(VENV)/bin/jupyter lab notebooks/ $(LAB_ARGS)
+	cd notebooks && ../$(VENV)/bin/jupyter lab 10_live_explorer.ipynb $(LAB_ARGS)
 
 # Synthetic phantom inputs (specimens + cohort) into data/raw; skipped when already there.
 # The specimens and the cohort are independent: they are written side by side, one process each.
@@ -83,5 +84,22 @@ record: phantom
 bench: setup
 	$(PY) -m pfdea.bench
 
+# The documentation site, docs/_build/html (open docs/_build/html/index.html): Sphinx with the
+# `docs` extra (installed here if missing), warnings as errors, nothing fetched from the network.
+# The API pages, the tutorials (the notebooks as stored, never executed) and the data-set pages are
+# generated at each build (docs/apigen.py). -E: every page is read again, so that a warning of an
+# unchanged page fails a second run too.
+DOCS_MODULES := sphinx numpydoc myst_nb furo
+docs: setup
+	@$(PY) -c "import importlib.util as u, sys; sys.exit(any(u.find_spec(m) is None for m in '$(DOCS_MODULES)'.split()))" \
+	  || $(PY) -m pip install -q -c constraints.txt -e '.[dev,docs]'
+	$(VENV)/bin/sphinx-build -b html -W --keep-going -E -j auto -q -d docs/_build/doctrees docs docs/_build/html
+	@echo "docs: docs/_build/html/index.html"
+
+# The site's own checks (tests/test_docs.py on the built pages: every public name in the inventory,
+# nothing loaded from the network); CI runs this after make test.
+docs-check: docs
+	PFDEA_DOCS_SITE=docs/_build/html $(VENV)/bin/pytest tests/test_docs.py -q -p no:xdist
+
 clean:
-	rm -rf reports/*.html .pytest_cache
+	rm -rf reports/*.html .pytest_cache docs/_build

@@ -527,7 +527,7 @@ def _plan_mc(raw_dir, mc: dict) -> tuple[list[_McTask], dict, dict]:
 
 def run_mc_chunk(task: _McTask, out_dir: str) -> dict:
     """Worker task: Appendix C Monte Carlo draws of one chunk, solved as one trajectory by
-    :func:`pfdea.aims.sensitivity.perturbed_summaries`, written as one partition of
+    ``pfdea.aims.sensitivity.perturbed_summaries``, written as one partition of
     ``OUT/_montecarlo``; the rows equal those of
     :func:`~pfdea.aims.sensitivity.kinematic_uncertainty` for the same draws."""
     from pfdea.aims import sensitivity as sens

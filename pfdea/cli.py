@@ -137,7 +137,10 @@ def _cmd_batch(args) -> int:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="pfdea",
-        description="Kinematically-driven discrete element analysis (DEA) of the patellofemoral joint.")
+        description="Kinematically-driven discrete element analysis (DEA) of the patellofemoral joint.",
+        epilog="Documentation (API reference, tutorials, user guide): `make docs` in the repository builds it "
+               "into docs/_build/html/index.html, which opens offline; the README and docs/architecture.md "
+               "are its sources.")
     sub = parser.add_subparsers(dest="command", required=True)
 
     p = sub.add_parser("run", help="run the whole pipeline into data/processed (tidy CSV + provenance JSON)")

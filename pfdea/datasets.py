@@ -27,6 +27,13 @@ from pathlib import Path
 from pfdea.errors import InputError
 
 
+__all__ = ["data_path", "DISSERTATION_DIR", "TABLE_FILES", "list_dissertation_tables", "read_table_text",
+           "dissertation_table", "printed_decimals", "reported_from_table", "compare_reported",
+           "lateral_medial_ratios", "SECTION_TABLES", "section_tables", "recompute_repeatability",
+           "recompute_validation", "recompute_cohort", "print_resolution", "rounding_envelope", "pearson_p_from_r",
+           "KNOWN_DIFFERENCES", "all_reported", "published_comparison"]
+
+
 def data_path(*parts: str) -> Path:
     """Path of a file or folder shipped with pfdea as package data (``pfdea/data/...``).
 

@@ -6,6 +6,9 @@ into a silent NaN or a crash deep inside numpy.
 """
 
 
+__all__ = ["PfdeaError", "InputError", "PfdeaWarning"]
+
+
 class PfdeaError(Exception):
     """Base class of every error pfdea raises on purpose."""
 

@@ -209,7 +209,7 @@ def read_tfm(path) -> np.ndarray:
 
 
 def from_row_major(values16, name: str = "values16") -> np.ndarray:
-    """4x4 transform(s) from row-major values ``t00 t01 ... t33``: shape (16,) -> (4, 4),
+    """4x4 transform(s) from row-major values ``t00, t01, ..., t33``: shape (16,) -> (4, 4),
     (N, 16) -> (N, 4, 4) (e.g. the ``t00..t33`` columns of a DSX trial CSV). Each is checked.
 
     Examples
@@ -321,7 +321,7 @@ ABSURD_FACE_RMS_MM = 2.0
 #: than the larger of OUTLIER_MIN_MM and OUTLIER_SIGMAS robust standard deviations of the face.
 OUTLIER_MIN_MM = 1.0
 OUTLIER_SIGMAS = 6.0
-#: Largest |cos| of the angle between two face normals before :func:`block_fit` warns (a cube's
+#: Largest absolute cosine of the angle between two face normals before :func:`block_fit` warns (a cube's
 #: faces meet at 90 degrees; this is 3 degrees off).
 MAX_FACE_COS = float(np.sin(np.radians(3.0)))
 
@@ -703,10 +703,10 @@ def experimental_pose(T_mr_block, T_lab_block) -> np.ndarray:
 def relative_experimental_pose(T_mr_femur_block, T_lab_femur_block, T_mr_patella_block,
                                T_lab_patella_block) -> np.ndarray:
     """Transform that moves the MR-frame patella to its loaded position relative to the femur,
-    which stays where it is in MR (the relative positioning of seed App. B.1.4):
+    which stays where it is in MR (the relative positioning of seed App. B.1.4)::
 
-    ``T = inv(T_lab_mr_femur) @ T_lab_mr_patella
-        = T_mr_fblock @ inv(T_lab_fblock) @ T_lab_pblock @ inv(T_mr_pblock)``.
+        T = inv(T_lab_mr_femur) @ T_lab_mr_patella
+          = T_mr_fblock @ inv(T_lab_fblock) @ T_lab_pblock @ inv(T_mr_pblock)
 
     Apply it to the patellar bone and cartilage; leave the femur unchanged. Contact results are
     then the same as with both bodies moved to the lab frame (rigid invariance), in the MR frame.

@@ -632,7 +632,7 @@ class MeshDiagnosis:
         ``area_mm2`` (area of the fan that :func:`fill_holes` would put in it).
     two_sided_fraction : float
         Fraction of the sampled faces whose normal ray, one way or the other, meets another face of
-        the surface within :data:`TWO_SIDED_MAX_MM` (about 1 for a cartilage solid, about 0 for a
+        the surface within ``TWO_SIDED_MAX_MM`` (about 1 for a cartilage solid, about 0 for a
         sheet); 1.0 for a closed surface (not measured).
     is_winding_consistent : bool
     problems : tuple of str

@@ -8,6 +8,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+__all__ = ["ROOT", "RAW", "PROCESSED", "REPORTS", "NOTEBOOKS", "knee_geometry_dir"]
+
+
 #: Repository root (the folder holding ``pfdea/``, ``data/``, ``notebooks/``).
 ROOT = Path(__file__).resolve().parent.parent
 #: Raw inputs: dissertation tables, phantom specimens and cohort. Read-only to the pipeline.

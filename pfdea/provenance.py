@@ -19,6 +19,9 @@ from .outputs import file_sha256, replace_together, sha256_bytes
 from .paths import PROCESSED, ROOT
 
 
+__all__ = ["save_table", "read_table"]
+
+
 def _relative(path: Path) -> str:
     try:
         return str(path.resolve().relative_to(ROOT))

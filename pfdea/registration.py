@@ -147,7 +147,7 @@ def _sample(model, n_samples: int, seed: int):
 
 def surface_distances(points, fixed) -> np.ndarray:
     """Unsigned distance (mm) from each point to a fixed model: exact point-to-triangle distance
-    for a mesh (:func:`pfdea.raycast.closest_point_on_surface`), nearest-point distance for a point array.
+    for a mesh (:func:`pfdea.thickness.closest_point_on_surface`), nearest-point distance for a point array.
 
     Examples
     --------

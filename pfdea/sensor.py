@@ -7,7 +7,7 @@ one film frame into the same per-facet rows as :func:`pfdea.facets.summarize`, s
 experiment meet in one table.
 
 File format (what :func:`read_iscan` accepts and :func:`write_iscan` writes)
---------------------------------------------------------------------------
+-----------------------------------------------------------------------------
 The layout of a genuine I-Scan / F-Scan ASCII export: a header of ``KEY value`` lines, the line
 ``ASCII_DATA @@``, then one block per frame, ``Frame N,`` (with its trailing comma) followed by
 ROWS lines of COLS comma-separated values::

@@ -46,7 +46,7 @@ __all__ = [
     "DEMOGRAPHIC_MEASURES", "CLINICAL_MEASURES", "KINEMATIC_MEASURES",
     "CohortSubject", "CohortAnalysis",
     "read_subjects", "read_trial", "read_events", "read_phantom_truth", "loading_response_frames",
-    "load_subject", "registration_landmarks", "match_subject", "lab_poses", "subject_contact",
+    "load_subject", "registration_landmarks", "match_subject", "lab_poses", "pose_trajectory", "subject_contact",
     "subject_kinematics", "analyze_cohort",
     "registration_table", "registration_summary", "registration_truth_errors",
     "average_trials", "outcome_table", "normality_table", "anova_table", "posthoc_table",
@@ -370,7 +370,7 @@ def trajectory_maps(poses: list[dict], trajectory) -> dict:
 
 
 def subject_contact(subject: CohortSubject, poses: list[dict], material=None, method: str = "ray"):
-    """DEA at each pose (:func:`pose_trajectory`): facet rows and the per-face stress averaged over trials.
+    """DEA at each pose (``pose_trajectory``): facet rows and the per-face stress averaged over trials.
 
     Parameters
     ----------

@@ -112,7 +112,7 @@ def lesion_rows(subject, surfaces: dict) -> pd.DataFrame:
 
 
 def lesion_contact(subject, poses: list[dict], surfaces: dict, material=None, method: str = "ray"):
-    """Lesion-aware DEA at each pose, all poses solved as one trajectory (:func:`pfdea.aims.gait.pose_trajectory`).
+    """Lesion-aware DEA at each pose, all poses solved as one trajectory (``pfdea.aims.gait.pose_trajectory``).
 
     Parameters
     ----------

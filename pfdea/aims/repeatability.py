@@ -242,7 +242,7 @@ def truth_error_table(recovered: pd.DataFrame, truth: pd.DataFrame) -> pd.DataFr
 
 
 def truth_error_summary(errors: pd.DataFrame) -> pd.DataFrame:
-    """Per joint and component: mean error (bias), RMS error and max |error| over all trials.
+    """Per joint and component: mean error (bias), RMS error and largest absolute error over all trials.
 
     Examples
     --------

@@ -365,7 +365,7 @@ def agreement_by_mode(table: pd.DataFrame):
 def agreement_summary(agreement: pd.DataFrame, keys=AGREEMENT_KEYS) -> pd.DataFrame:
     """The agreement statistics side by side: one row per key, one column per mode, and for each
     seated mode the change from kinematic and whether it is an improvement (``better_<mode>``:
-    larger r; |bias| smaller; narrower limits of agreement).
+    larger r; smaller absolute bias; narrower limits of agreement).
 
     Examples
     --------

@@ -43,7 +43,7 @@ __all__ = ["SPECIMEN", "POSITIONS", "MC_POSITIONS", "E_VALUES", "NU_VALUES", "BA
            "DSX_PRECISION", "METRICS", "PERTURBATION_AXES", "load_specimen", "position_pose",
            "position_poses", "solve_pose", "facet_summary", "material_sweep", "linearity_in_E",
            "poisson_effect", "model_variants", "perturbation", "draw_perturbations",
-           "kinematic_monte_carlo", "confidence_bands", "kinematic_uncertainty", "uncertainty_bands", "ratio_bands", "MC_METHODS", "pose_sensitivity", "displacement_sensitivity",
+           "kinematic_monte_carlo", "perturbed_summaries", "confidence_bands", "kinematic_uncertainty", "uncertainty_bands", "ratio_bands", "MC_METHODS", "pose_sensitivity", "displacement_sensitivity",
            "published_comparison", "table_c", "study_tables", "build", "DEFAULTS", "plot_material_sweep", "plot_bands", "run"]
 
 #: Specimen folder (under ``<raw>/specimens``) the appendix is run on.
@@ -519,7 +519,7 @@ def perturbed_summaries(model, T_femur_patella, components, material: Material |
 def kinematic_monte_carlo(model, poses: dict, sd_mm=0.7, sd_deg=0.9, n_draws: int = 200, seed: int = 0,
                           material: Material | None = None, method: str = "ray", progress: bool = False) -> pd.DataFrame:
     """Facet outcomes under random patellar pose errors (DSX precision), all draws of a position
-    solved as one trajectory (:func:`perturbed_summaries`).
+    solved as one trajectory (``perturbed_summaries``).
 
     The same draws (:func:`draw_perturbations`) are used at every position.  Draw ``-1`` is the
     unperturbed pose (the nominal result the bands are compared with).
@@ -742,7 +742,7 @@ def pose_sensitivity(model, poses: dict, step_mm: float = 0.5, step_deg: float =
 
 
 def displacement_sensitivity(sensitivity: pd.DataFrame, error_mm: float = 0.1) -> pd.DataFrame:
-    """Largest |% change| per mm and per degree over the axes, and the change at ``error_mm``.
+    """Largest absolute % change per mm and per degree over the axes, and the change at ``error_mm``.
 
     The seed (chapter 5 limitations, citing Fregly et al.) quotes changes of the contact of a
     displacement-driven model "by as much as 200 %" for +/- 0.1 mm of kinematic error; the column

@@ -813,7 +813,7 @@ def convergence_study(raw_dir=RAW, specimen=1, position: str = "15_neutral", edg
 
 def convergence_change(study: pd.DataFrame) -> pd.DataFrame:
     """Percent change of mean and peak stress and force from each mesh to the next finer one, and
-    their "average difference" (mean of the |mean| and |peak| changes, the seed's 1.4 % measure).
+    their "average difference" (mean of the absolute mean and peak changes, the seed's 1.4 % measure).
 
     Examples
     --------
@@ -978,7 +978,7 @@ def plot_maps(axes, model, result, film, geometry=None, vmax=None, title="", sca
     columns toward the subject's right; medial / lateral written on each map).
 
     The colour scale is ``scale`` (a :class:`pfdea.viz.style.ColorScale` shared by a whole
-    comparison, see :func:`plot_map_grid`), else 0 to ``vmax``, else chosen from these three maps
+    comparison, see ``plot_map_grid``), else 0 to ``vmax``, else chosen from these three maps
     (99th percentile of their loaded values). Returns the axes.
 
     Examples

@@ -765,7 +765,7 @@ def pf_pose(shape: KneeShape, flexion_deg: float, alignment: str = "neutral", *,
     The patella flexes about the femoral flexion axis by ``patellar_flexion_ratio x flexion``,
     alignment moves it across the groove, and its depth along its own posterior direction is
     solved so that the validated model (linear law, E = 1 MPa, v = 0.42) carries
-    :func:`target_force`.
+    ``target_force``.
 
     Parameters
     ----------

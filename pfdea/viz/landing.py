@@ -34,6 +34,8 @@ from pfdea.provenance import read_table
 from pfdea.paths import NOTEBOOKS, PROCESSED, REPORTS
 
 META_DIR = "_meta"
+#: The documentation site (``make docs``), relative to ``reports/index.html``.
+_DOCS_LINK = "../docs/_build/html/index.html"
 
 
 def notebook_paths(folder: str | Path = NOTEBOOKS) -> list[Path]:
@@ -98,7 +100,7 @@ def thumbnail(png: bytes, width: int = 480) -> bytes:
 __all__ = ["Headline", "BADGES", "KEY_FIGURES", "headlines", "provenance", "write_index", "key_figure_keyword"]
 
 #: Badge of each notebook (by number); every other notebook is "synthetic".
-BADGES = {"00": "dissertation tables", "06": "real knee", "08": "real MRI segmentation"}
+BADGES = {"00": "dissertation tables", "06": "real knee", "08": "real MRI segmentation", "10": "real knee"}
 _BADGE_TEXT = {"synthetic": "inputs are synthetic phantoms made by pfdea, not measurements",
                "real knee": "a real knee: the Lenhart 2015 model and JAM's published simulations",
                "dissertation tables": "the dissertation's own published tables, recomputed",
@@ -108,7 +110,8 @@ _BADGE_COLOUR = {"synthetic": "#8a5a00", "real knee": "#1b6e20", "dissertation t
 
 #: A word of the code cell that draws each notebook's key figure (first image of the notebook otherwise).
 KEY_FIGURES = {"01": "plot_pressure_maps", "02": "thickness", "03": "plot_map", "04": "plot_stress_grid",
-               "05": "plot_bands", "06": "comparison_figure", "08": "thickness_maps_figure"}
+               "05": "plot_bands", "06": "comparison_figure", "08": "thickness_maps_figure", "09": "plot_scatter_matrix",
+               "10": "snapshot_png"}
 
 _STORY = {
     "00": "Every number the dissertation prints, recomputed from its own tables.",
@@ -121,6 +124,10 @@ _STORY = {
     "07": "Beyond the dissertation: the patella seated in equilibrium under the rig loads instead of placed "
           "by the measured pose; what that does to the kinematic-error band and to the agreement with film.",
     "08": "Your own knee from MRI: a real DESS label map to closed surfaces, thickness, facets and contact.",
+    "09": "Aim 3's open questions: facet stress against WOMAC and ADLS (the phantom's stated symptom rule, "
+          "recovered), and how many knees a study needs (power of every Table 5.4 effect).",
+    "10": "Live what-if on the real Lenhart knee: sliders move the patella and the stress map follows (JupyterLab); "
+          "the report shows a picture of the view.",
 }
 
 
@@ -283,7 +290,7 @@ def _h05(p):
 
 
 def _h06(p):
-    from pfdea.opensim import JAM_QUANTITIES, relative_errors
+    from pfdea.jam import JAM_QUANTITIES, relative_errors
 
     t = _read(p, "06_jam_passive_flexion")
     err = relative_errors(t).abs()
@@ -331,8 +338,20 @@ def _h08(p):
                      "08_dess_thickness")]
 
 
+def _h09(p):
+    d = _read(p, "09_study_design")
+    _need(d, "09_study_design", ["measure", "published_d", "published_n_per_group"])
+    text = ", ".join(f"{m.replace('_stress', '').replace('_', ' ')} {n}" for m, n in zip(d.measure, d.published_n_per_group))
+    out = [Headline("n per group for 80 % power at the published d (Table 5.4)", text, "09_study_design")]
+    c = _read(p, "09_correlation_design")
+    _need(c, "09_correlation_design", ["r", "n_needed"])
+    out.append(Headline("knees to detect r = 0.1 / 0.3 / 0.5 (80 % power)",
+                        " / ".join(str(int(n)) for n in c.n_needed.iloc[:3]), "09_correlation_design"))
+    return out
+
+
 _HEADLINES = {"00": _h00, "01": _h01, "02": _h02, "03": _h03, "04": _h04, "05": _h05, "06": _h06, "07": _h07,
-              "08": _h08}
+              "08": _h08, "09": _h09}
 
 
 def headlines(number: str, processed_dir=PROCESSED) -> list[Headline]:
@@ -528,6 +547,8 @@ def write_index(out_dir=REPORTS, processed_dir=PROCESSED, notebooks_dir=NOTEBOOK
         "<code>data/processed</code>; each table has a JSON beside it with the parameters and the SHA-256 of every "
         f"input. Page written {stamp} by pfdea {html.escape(__version__)}. The reports open offline: nothing is "
         "loaded from the network.</p>"
+        f"<p class='meta'>Documentation: <a href='{_DOCS_LINK}'>pfdea's documentation site</a> (API reference, "
+        "the notebooks as tutorials, user guide; <code>make docs</code> builds it, offline too).</p>"
         + "".join(cards) + "</body></html>\n")
     index = out_dir / "index.html"
     write_atomic(index, page, check_owner=False)     # reports/ is pfdea's own (generated) folder

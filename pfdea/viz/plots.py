@@ -12,6 +12,9 @@ from pfdea.errors import InputError
 from pfdea.viz import style
 
 
+__all__ = ["project", "face_map", "sensor_map", "bland_altman_plot", "mesh3d_figure", "show_interactive"]
+
+
 def _face_values(mesh, values, name="values"):
     values = np.asarray(values, dtype=float)
     if values.shape != (len(mesh.faces),):

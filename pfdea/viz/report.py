@@ -22,6 +22,10 @@ from pfdea.outputs import write_atomic
 from pfdea.paths import NOTEBOOKS, REPORTS
 from pfdea.viz.landing import META_DIR, key_figure, notebook_paths, thumbnail
 
+__all__ = ["META_DIR", "execute_notebook", "inline_plotlyjs", "external_references", "export_html",
+           "write_run_record", "resolve_notebook", "build_reports"]
+
+
 #: Folder (inside the reports folder) of each executed notebook's key figure and run record.
 def _title(nb) -> str:
     for cell in nb.cells:
