@@ -57,6 +57,22 @@ def test_drill_refuses_holes_at_the_margin_and_open_meshes():
         sl.drill(opened, [0, 0, 0], [0, 0, 1], [1, 0, 0], [3.0, 3.0])
 
 
+def test_a_lesion_whose_crater_wall_folds_is_moved_inward_and_drilled():
+    # seed 0, 60 subjects: p0045's planned lateral femoral lesion folds the crater wall where it was
+    # planned (a 60-subject phantom of the default seed could not be written); it is moved 10 % toward
+    # the facet's centre, as a lesion at the margin is, and the move is recorded in its plan
+    from pfdea.synth.cohort import cohort
+
+    subject = cohort(0, ids=["p0045"], n_subjects=60)["p0045"]
+    planned = {p["name"]: p for p in sl.lesion_plan(subject.id, subject.group, subject.shape, 0)}
+    mr, lesions = sl.drill_subject(subject, 0)
+    moved = [les["name"] for les in lesions
+             if any(les["plan"][k] != round(planned[les["name"]][k], 6) for k in ("lateral", "superior", "theta_deg")
+                    if k in les["plan"])]
+    assert moved == ["femur_lateral"]
+    assert mr["femur_cartilage"].is_watertight and mr["patella_cartilage"].is_watertight
+
+
 def test_plan_is_deterministic_per_subject_and_seed():
     from pfdea.synth.specimens import KneeShape
 

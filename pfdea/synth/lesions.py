@@ -439,7 +439,9 @@ def drill_subject(subject, seed: int = 0) -> tuple[dict, list[dict]]:
                 mr[key], info = drill(mr[key], centre, normal, major, semi)
                 break
             except InputError as err:
-                if "cartilage margin" not in str(err) or attempt == 7:
+                # a lesion too near the margin, or whose crater wall folds in the mesh: moved 10 % toward
+                # the facet's centre and drilled again (subjects drilled at the first attempt are unchanged)
+                if not any(text in str(err) for text in ("cartilage margin", "crater wall folds")) or attempt == 7:
                     raise
                 lesion = {**lesion, **{k: 0.9 * lesion[k] for k in offsets}}
         out.append({"name": lesion["name"], "body": lesion["body"], "facet": lesion["facet"],
