@@ -43,7 +43,7 @@ __all__ = ["SPECIMEN", "POSITIONS", "MC_POSITIONS", "E_VALUES", "NU_VALUES", "BA
            "DSX_PRECISION", "METRICS", "PERTURBATION_AXES", "load_specimen", "position_pose",
            "position_poses", "solve_pose", "facet_summary", "material_sweep", "linearity_in_E",
            "poisson_effect", "model_variants", "perturbation", "draw_perturbations",
-           "kinematic_monte_carlo", "perturbed_summaries", "confidence_bands", "kinematic_uncertainty", "uncertainty_bands", "ratio_bands", "MC_METHODS", "pose_sensitivity", "displacement_sensitivity",
+           "kinematic_monte_carlo", "femoral_axes", "patella_centre", "perturbed_summaries", "confidence_bands", "kinematic_uncertainty", "uncertainty_bands", "ratio_bands", "MC_METHODS", "pose_sensitivity", "displacement_sensitivity",
            "published_comparison", "table_c", "study_tables", "build", "DEFAULTS", "plot_material_sweep", "plot_bands", "run"]
 
 #: Specimen folder (under ``<raw>/specimens``) the appendix is run on.
