@@ -171,21 +171,6 @@ def test_a_new_module_gets_its_page_without_editing_the_docs(tmp_path, monkeypat
     assert not (tmp_path / "api" / "pfdea.jam.rst").exists()
 
 
-def test_summaries_cannot_break_a_page():
-    """A docstring's first sentence goes into a table cell: reST markup in it is neutralised."""
-    from docutils.core import publish_doctree
-
-    hostile = ("Solve *p* for |d| at T_lab_ with :func:`pfdea.contact.solve` and ``a_b_ | *c*``; "
-               "see `x`_ or [1]_ ::")
-    cell = apigen.cell_text(hostile)
-    rst = f".. list-table::\n\n   * - name\n     - {cell}\n"
-    doctree = publish_doctree(rst, settings_overrides={"report_level": 5, "halt_level": 5, "warning_stream": False})
-    messages = [m for m in doctree.findall() if m.tagname == "system_message" and m["level"] >= 2]
-    assert not messages, [m.astext() for m in messages]
-    assert "``pfdea.contact.solve``" in cell and "T_lab\\_" in cell
-    assert apigen.first_sentence("Seed App. B.1.4 (e.g. ``a. b``). Then more.") == "Seed App. B.1.4 (e.g. ``a. b``)."
-
-
 def test_tutorial_copies_keep_the_stored_outputs_and_show_the_badge():
     stored = REPO / "notebooks" / "01_aim1_repeatability.ipynb"
     original = json.loads(stored.read_text(encoding="utf-8"))
@@ -384,3 +369,18 @@ if SITE:
         assert run.returncode != 0
         assert "Unknown section Exmaples" in run.stderr and "[numpydoc.docstring]" in run.stderr
         assert "pfdea.contact.no_such_function" in run.stderr
+
+    def test_summaries_cannot_break_a_page():
+        """A docstring's first sentence goes into a table cell: reST markup in it is neutralised (docutils comes
+        with the ``docs`` extra, so this runs with the site's checks)."""
+        from docutils.core import publish_doctree
+
+        hostile = ("Solve *p* for |d| at T_lab_ with :func:`pfdea.contact.solve` and ``a_b_ | *c*``; "
+                   "see `x`_ or [1]_ ::")
+        cell = apigen.cell_text(hostile)
+        rst = f".. list-table::\n\n   * - name\n     - {cell}\n"
+        doctree = publish_doctree(rst, settings_overrides={"report_level": 5, "halt_level": 5, "warning_stream": False})
+        messages = [m for m in doctree.findall() if m.tagname == "system_message" and m["level"] >= 2]
+        assert not messages, [m.astext() for m in messages]
+        assert "``pfdea.contact.solve``" in cell and "T_lab\\_" in cell
+        assert apigen.first_sentence("Seed App. B.1.4 (e.g. ``a. b``). Then more.") == "Seed App. B.1.4 (e.g. ``a. b``)."
