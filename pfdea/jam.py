@@ -264,15 +264,6 @@ def _mesh_settings(component, where) -> ContactMeshSettings:
         max_thickness_mm=_M_TO_MM * _floats(component, "max_thickness", 1, where, 0.0)[0])
 
 
-def _as_model(model) -> OsimModel:
-    if isinstance(model, OsimModel):
-        return model
-    if isinstance(model, (str, Path)):
-        return read_model(model)
-    raise InputError(f"model: expected an OsimModel (pfdea.opensim.read_model) or a path to a .osim file, "
-                     f"got {type(model).__name__}")
-
-
 def contact_settings(model, force: str = "pf_contact") -> ContactSettings:
     """The JAM contact settings of one ``Smith2018ArticularContactForce`` of the model.
 
@@ -298,7 +289,7 @@ def contact_settings(model, force: str = "pf_contact") -> ContactSettings:
     >>> s.casting.mesh_file, s.E_mpa, s.nu, s.h_mm, s.max_proximity_mm
     ('lenhart2015-R-patella-cartilage.stl', 10.0, 0.45, 6.0, 20.0)
     """
-    model = _as_model(model)
+    model = read_model(model)
     if force not in model.contact_forces:
         raise InputError(f"{model.path}: no {_JAM_FORCE} named {force!r}; the model's contact forces are "
                          f"{sorted(model.contact_forces)}")
@@ -542,7 +533,7 @@ class ContactModel:
                  engine: str | None = None):
         from pfdea.thickness import cartilage_thickness
 
-        self.model = _as_model(model)
+        self.model = read_model(model)
         self.settings = contact_settings(self.model, force)
         s = self.settings
         geometry = Path(self.model.path).parent if geometry is None else Path(geometry)

@@ -837,7 +837,9 @@ def read_model(path) -> OsimModel:
 
     Parameters
     ----------
-    path : str or pathlib.Path
+    path : str or pathlib.Path or OsimModel
+        The ``.osim`` file; a model already read is returned as it is, so that every function taking
+        a model takes either.
 
     Returns
     -------
@@ -846,7 +848,7 @@ def read_model(path) -> OsimModel:
     Raises
     ------
     InputError
-        Missing or unparsable file, no ``<Model>``, a joint whose socket frames cannot be resolved,
+        Neither a path nor an OsimModel, a missing or unparsable file, no ``<Model>``, a joint whose socket frames cannot be resolved,
         malformed numbers.
 
     Examples
@@ -860,6 +862,11 @@ def read_model(path) -> OsimModel:
     >>> m.coordinates["pf_flex_r"].motion_type, m.coordinates["pf_tx_r"].motion_type
     ('rotational', 'translational')
     """
+    if isinstance(path, OsimModel):
+        return path
+    if not isinstance(path, (str, Path)):
+        raise InputError(f"model: expected an OsimModel (read_model) or a path to a .osim file, "
+                         f"got {type(path).__name__}")
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such model file")
@@ -948,15 +955,6 @@ def read_model(path) -> OsimModel:
               if _is_contact_force(elem.tag)}
     return OsimModel(path=str(path), name=model_elem.get("name") or "", bodies=bodies, joints=joints,
                      coordinates=coords, contact_meshes=meshes, contact_forces=forces)
-
-
-def _as_model(model) -> OsimModel:
-    if isinstance(model, OsimModel):
-        return model
-    if isinstance(model, (str, Path)):
-        return read_model(model)
-    raise InputError(f"model: expected an OsimModel (read_model) or a path to a .osim file, "
-                     f"got {type(model).__name__}")
 
 
 # ================================================================================================
@@ -1108,7 +1106,7 @@ def joint_transform(model, joint: str, coords=None, in_degrees: bool | None = No
     >>> np.round(T[:3, :3] @ [1.0, 0, 0], 6).tolist()   # flexion: -1 x pf_flex_r about z
     [0.0, -1.0, 0.0]
     """
-    model = _as_model(model)
+    model = read_model(model)
     if joint not in model.joints:
         raise InputError(f"{model.path}: no joint named {joint!r}")
     coords = _coords_arg(coords)
@@ -1149,7 +1147,7 @@ def body_transform(model, to_body: str, from_body: str, coords=None, in_degrees:
     >>> bool(np.allclose(T @ joint_transform(m, "pf_r"), np.eye(4)))
     True
     """
-    model = _as_model(model)
+    model = read_model(model)
     for b in (to_body, from_body):
         if b != "ground" and b not in model.bodies:
             raise InputError(f"{model.path}: no body named {b!r}")
