@@ -62,6 +62,7 @@ import pandas as pd
 
 from pfdea.contact import LOG_LAW_LIMIT, SEED_THRESHOLD, Cartilage, Material, solve, solve_trajectory
 from pfdea.errors import InputError, PfdeaWarning
+from pfdea.frames import invert
 from pfdea.opensim import OsimModel, body_transform, read_model, read_storage
 
 __all__ = [
@@ -472,13 +473,6 @@ def _load_mesh(settings: ContactMeshSettings, path: Path, check_degenerate: bool
     return trimesh.Trimesh(vertices, np.asarray(mesh.faces), process=False)
 
 
-def _invert(T):
-    out = np.eye(4)
-    out[:3, :3] = T[:3, :3].T
-    out[:3, 3] = -T[:3, :3].T @ T[:3, 3]
-    return out
-
-
 class ContactModel:
     """A model's JAM contact pair, ready to solve with pfdea (meshes and thickness computed once).
 
@@ -629,7 +623,7 @@ class ContactModel:
         total = float(load.sum())
         force = np.linalg.norm(-(load[:, None] * result.normals).sum(axis=0))
         centres = self.casting.centers  # unposed: the casting body frame
-        T_mesh_body = _invert(self.settings.casting.T_body_mesh)
+        T_mesh_body = invert(self.settings.casting.T_body_mesh)
         centres = centres @ T_mesh_body[:3, :3].T + T_mesh_body[:3, 3]
         cop = (load @ centres) / total if total > 0 else np.full(3, np.nan)
         area = float(A[on].sum())
@@ -692,7 +686,7 @@ class ContactModel:
                                 method="ray", max_depth_mm=self.settings.max_proximity_mm, hit_rule=hit_rule,
                                 engine=engine)
         f = traj.frames
-        T_mesh_body = _invert(self.settings.casting.T_body_mesh)
+        T_mesh_body = invert(self.settings.casting.T_body_mesh)
 
         def in_casting_mesh(cop, force):
             """Centres of pressure from the target body frame to the casting mesh frame; NaN without load."""
