@@ -514,6 +514,24 @@ class Material:
         """Aggregate modulus ``(1 - nu) E / ((1 + nu)(1 - 2 nu))`` (MPa)."""
         return (1.0 - self.nu) * self.E / ((1.0 + self.nu) * (1.0 - 2.0 * self.nu))
 
+    def spring_stress(self, depth, h_casting, h_target) -> tuple[np.ndarray, np.ndarray]:
+        """Total thickness ``h = h_casting + h_target`` and :meth:`stress` (MPa) of springs of deformation
+        ``depth`` between a casting face and the target face it meets (mm).
+
+        The one call by which every solver (one pose, trajectories) turns spring depths into stress: a
+        material whose law needs each layer on its own (each its own E, nu and h, e.g.
+        :class:`pfdea.jam.LayeredMaterial`) has the same method.
+
+        Examples
+        --------
+        >>> from pfdea.contact import Material
+        >>> h, p = Material().spring_stress([1.0], [1.5], [2.5])
+        >>> h.tolist(), p.round(4).tolist()
+        ([4.0], [0.6382])
+        """
+        h = np.asarray(h_casting, dtype=np.float64) + np.asarray(h_target, dtype=np.float64)
+        return h, self.stress(depth, h)
+
     def stress(self, depth, h) -> np.ndarray:
         """Contact stress (MPa) of springs of deformation ``depth`` and total thickness ``h`` (mm).
 
@@ -1131,7 +1149,7 @@ def _check_bodies(patella, femur, material):
         raise InputError(f"patella: expected a pfdea.contact.Cartilage, got {type(patella).__name__}")
     if not isinstance(femur, Cartilage):
         raise InputError(f"femur: expected a pfdea.contact.Cartilage, got {type(femur).__name__}")
-    if not isinstance(material, Material) and not callable(getattr(material, "spring_stress", None)):
+    if not callable(getattr(material, "spring_stress", None)):
         raise InputError(f"material: expected a pfdea.contact.Material (or a layered material with a "
                          f"spring_stress(depth, h_casting, h_target) method, such as pfdea.jam.LayeredMaterial), "
                          f"got {type(material).__name__}")
@@ -1179,27 +1197,11 @@ def _bone_on_bone_message(n_springs: int, where: str = "") -> str:
             f"law gives them no stress (they are in over_thickness); pass Material(bone=BoneLayer()) to load them")
 
 
-def _spring_stress(material, depth, h_casting, h_target) -> tuple[np.ndarray, np.ndarray]:
-    """Total thickness and stress (MPa) of springs of deformation ``depth`` between a casting face of
-    cartilage thickness ``h_casting`` and the target face it meets (``h_target``), in mm.
-
-    The one place where every solver (one pose, trajectories) turns spring depths into stress, so that a
-    material whose law needs each layer's thickness on its own sees them: a material other than
-    :class:`Material` that has ``spring_stress(depth, h_casting, h_target) -> (h, stress)`` (each layer
-    its own E, nu and h, e.g. :class:`pfdea.jam.LayeredMaterial`) computes both itself."""
-    layered = None if isinstance(material, Material) else getattr(material, "spring_stress", None)
-    if layered is not None:
-        h, stress = layered(depth, h_casting, h_target)
-        return np.asarray(h, dtype=np.float64), np.asarray(stress, dtype=np.float64)
-    h = h_casting + h_target
-    return h, material.stress(depth, h)
-
-
 def _assemble(patella, femur, material, rows, depth_s, partner_s, beyond_rows, settings, warn=True) -> ContactResult:
     """Totals and (built when first read) dense per-face arrays from the sparse springs (``rows``
     sorted and distinct, as every spring finder gives them)."""
     n = patella.n_faces
-    h_s, stress_s = _spring_stress(material, depth_s, patella.thickness.take(rows), femur.thickness.take(partner_s))
+    h_s, stress_s = material.spring_stress(depth_s, patella.thickness.take(rows), femur.thickness.take(partner_s))
     over_s = depth_s >= h_s
     springs = _Springs(n, rows, depth_s, stress_s, h_s, partner_s, over_s, beyond_rows)
     notes = ()
@@ -1504,7 +1506,7 @@ def solve_trajectory(patella: Cartilage, femur: Cartilage, material: Material, T
         bar.close()
     frame = frame.astype(np.int64)
     b_frame = b_frame.astype(np.int64)
-    h, stress = _spring_stress(material, depth, patella.thickness.take(row), femur.thickness.take(partner))
+    h, stress = material.spring_stress(depth, patella.thickness.take(row), femur.thickness.take(partner))
     area = patella.areas.take(row)
     load = stress * area
     over = depth >= h

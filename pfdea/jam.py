@@ -343,7 +343,7 @@ class LayeredMaterial:
     With equal materials both laws are the lumped ones (``p = K d / h``, ``p = -K ln(1 - d / h)``).
     ``h = 0`` gives 0 (bone on bone; :func:`pfdea.contact.solve` reports such springs).  Used through
     :func:`pfdea.contact.solve` / :func:`pfdea.contact.solve_trajectory` like a
-    :class:`~pfdea.contact.Material` (they call :meth:`spring_stress`).
+    :class:`~pfdea.contact.Material` (they call :meth:`spring_stress`, which both have).
 
     Parameters
     ----------
@@ -583,7 +583,7 @@ class ContactModel:
 
     def with_material(self, material) -> "ContactModel":
         """A copy solving with another law (same meshes and thickness), e.g. to set laws side by side."""
-        if not isinstance(material, Material) and not callable(getattr(material, "spring_stress", None)):
+        if not callable(getattr(material, "spring_stress", None)):
             raise InputError(f"material: expected a pfdea.contact.Material or a LayeredMaterial, "
                              f"got {type(material).__name__}")
         out = object.__new__(ContactModel)
