@@ -187,6 +187,13 @@ def _as_pair(x, y, names: tuple[str, str], min_n: int) -> tuple[np.ndarray, np.n
     return a, b
 
 
+def _check_variance(a: np.ndarray, b: np.ndarray, what: str) -> None:
+    """Refuse a pair where either variable is constant: ``what`` (e.g. ``"Pearson r"``) is undefined."""
+    for name, v in (("x", a), ("y", b)):
+        if np.ptp(v) == 0:
+            raise InputError(f"{name}: all values are equal (zero variance); {what} is undefined")
+
+
 def _as_number(value, name: str, minimum: float | None = None, strict: bool = False) -> float:
     """A finite scalar, optionally >= (or > with ``strict``) ``minimum``, else InputError."""
     try:
@@ -529,9 +536,7 @@ def pearson(x, y) -> Pearson:
     (0.9995, True)
     """
     a, b = _as_pair(x, y, ("x", "y"), min_n=3)
-    for name, v in (("x", a), ("y", b)):
-        if np.ptp(v) == 0:
-            raise InputError(f"{name}: all values are equal (zero variance); Pearson r is undefined")
+    _check_variance(a, b, "Pearson r")
     res = sps.pearsonr(a, b)
     return Pearson(r=float(res.statistic), p=float(res.pvalue))
 
@@ -1001,9 +1006,7 @@ def correlation(x, y, method: str = "pearson") -> Correlation:
     """
     _method(method, CORRELATION_METHODS)
     a, b = _as_pair(x, y, ("x", "y"), min_n=4)
-    for name, v in (("x", a), ("y", b)):
-        if np.ptp(v) == 0:
-            raise InputError(f"{name}: all values are equal (zero variance); the correlation is undefined")
+    _check_variance(a, b, "the correlation")
     with _pingouin_call() as pg, warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Sample size is too small to estimate power", category=UserWarning)
         res = pg.corr(a, b, method=method)          # (pingouin's own power column is not used)
