@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import ast
 import re
-import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -337,18 +336,27 @@ def cell_text(text: str) -> str:
 
 
 def _write(path: Path, text: str | bytes) -> None:
-    """Write only when the content changed (keeps Sphinx's incremental build)."""
+    """Write only when the content changed (keeps Sphinx's incremental build), through pfdea's one
+    atomic writer: it refuses to overwrite a file pfdea did not write, and each page written is
+    listed in its folder's written-files record (:func:`pfdea.outputs.record_written`)."""
+    from pfdea.outputs import record_written, write_atomic
+
     data = text.encode("utf-8") if isinstance(text, str) else text
     if path.is_file() and path.read_bytes() == data:
         return
     path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_bytes(data)
+    write_atomic(path, data)
+    record_written(path.parent, [path])
 
 
 def _prune(folder: Path, keep: set[str]) -> None:
+    """Remove the pages of modules, notebooks, data sets or sections that are gone: only files this
+    generator wrote (a file someone else put there is left, and Sphinx then names it)."""
+    from pfdea.outputs import RECORD_NAME, is_ours
+
     for p in folder.iterdir() if folder.is_dir() else []:
-        if p.name not in keep:
-            shutil.rmtree(p) if p.is_dir() else p.unlink()
+        if p.name not in keep | {RECORD_NAME} and p.is_file() and is_ours(p):
+            p.unlink()
 
 
 def write_api(origins_of=None) -> list[Module]:
