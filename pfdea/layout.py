@@ -36,7 +36,7 @@ from pfdea.errors import InputError, PfdeaWarning
 
 __all__ = [
     "MESH_SUFFIXES", "ALIGNMENTS", "GROUPS", "BODIES", "FilmPlacement", "Specimen",
-    "read_json", "find_mesh", "read_points", "specimen_dir", "read_specimen", "position_name", "parse_position",
+    "read_json", "read_severity", "read_symptom_rule", "find_mesh", "read_points", "specimen_dir", "read_specimen", "position_name", "parse_position",
     "position_sort_key", "positions", "trial_folders", "trial_folder", "trial_number", "read_trial_inputs",
     "cohort_dir", "read_subjects", "select_subjects", "read_dsx_trial", "read_events", "read_landmarks", "read_truth",
     "LayoutWarning",
@@ -657,9 +657,37 @@ def read_truth(cohort) -> dict | None:
     >>> read_truth(example_cohort_dir())["s04"]["patella"].shape
     (4, 4)
     """
-    path = Path(cohort) / "phantom.json"
-    if not path.exists():
+    doc = _phantom_record(cohort)
+    if doc is None:
         return None
-    truth = read_json(path).get("truth", {})
+    truth = doc.get("truth", {})
     return {sid: {b: np.asarray(v["T_ct_mr"][b], float).reshape(4, 4) for b in BODIES}
             for sid, v in truth.items() if "T_ct_mr" in v}
+
+
+def _phantom_record(cohort) -> dict | None:
+    """A synthetic cohort's ``phantom.json`` (what the generator states), or None (real data)."""
+    path = Path(cohort) / "phantom.json"
+    return read_json(path) if path.exists() else None
+
+
+def read_severity(cohort) -> pd.Series | None:
+    """The latent severity per subject that a phantom cohort's ``phantom.json`` states
+    (``truth[<id>].severity``, the symptom rule's driver), or None for a cohort without it (real
+    data, older phantoms). ``cohort`` is the cohort folder or the raw folder holding ``cohort/``.
+
+    Examples
+    --------
+    >>> from pfdea.synth.example import example_cohort_dir
+    >>> s = read_severity(example_cohort_dir())
+    >>> s.index.tolist(), bool((s >= 0).all())
+    (['s04', 's07', 's03', 's06'], True)
+    """
+    truth = (_phantom_record(cohort_dir(cohort)) or {}).get("truth", {})
+    values = {sid: v["severity"] for sid, v in truth.items() if "severity" in v}
+    return pd.Series(values, name="severity", dtype=float) if values else None
+
+
+def read_symptom_rule(cohort) -> dict | None:
+    """The symptom rule a phantom cohort states (``phantom.json`` ``parameters.symptom_rule``), or None."""
+    return ((_phantom_record(cohort_dir(cohort)) or {}).get("parameters") or {}).get("symptom_rule")

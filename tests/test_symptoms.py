@@ -8,7 +8,7 @@ from statsmodels.stats.power import TTestIndPower
 from pfdea import batch, stats
 from pfdea.aims import study, symptoms
 from pfdea.datasets import dissertation_table
-from pfdea.layout import read_subjects
+from pfdea.layout import read_severity, read_subjects, read_symptom_rule
 from pfdea.synth import cohort as pc
 from pfdea.synth.example import example_cohort_dir
 
@@ -27,8 +27,8 @@ def small(tmp_path_factory):
     frames = batch.read_frames(out)
     facets = batch.frames_to_facets(frames)
     with pytest.warns(symptoms.SymptomsWarning, match="partial correlations not computed"):
-        tables = symptoms.symptom_tables(read_subjects(d), facets, symptoms.read_severity(d),
-                                         symptoms.read_symptom_rule(d))
+        tables = symptoms.symptom_tables(read_subjects(d), facets, read_severity(d),
+                                         read_symptom_rule(d))
     return frames, tables
 
 

@@ -40,11 +40,11 @@ from pfdea.aims import gait as _gait
 from pfdea.aims.tables import StudyTables, as_dataframes, collect_warnings, merge_parameters
 from pfdea.errors import InputError, PfdeaWarning
 from pfdea.layout import cohort_dir as layout_cohort_dir
-from pfdea.layout import read_json
+from pfdea.layout import read_severity, read_symptom_rule
 from pfdea.paths import PROCESSED, RAW
 
 __all__ = ["SymptomsWarning", "METRICS", "SCORES", "COVARIATES", "DEFAULTS", "subject_metrics", "subject_table",
-           "association_tables", "read_severity", "read_symptom_rule", "severity_recovery", "design_table",
+           "association_tables", "severity_recovery", "design_table",
            "power_curves", "correlation_design", "interval_widths", "symptom_tables", "study_tables", "build",
            "run", "plot_scatter_matrix", "plot_power_curves"]
 
@@ -98,7 +98,7 @@ def subject_metrics(facets: pd.DataFrame) -> pd.DataFrame:
 
 def subject_table(subjects: pd.DataFrame, metrics: pd.DataFrame, severity: pd.Series | None = None) -> pd.DataFrame:
     """subjects.csv (demographics, scores) joined with :func:`subject_metrics` (and, for a phantom,
-    the latent severity of :func:`read_severity`), one row per subject in subjects.csv order.
+    the latent severity of :func:`pfdea.layout.read_severity`), one row per subject in subjects.csv order.
 
     Raises
     ------
@@ -179,34 +179,6 @@ def association_tables(table: pd.DataFrame, metrics=None, scores=SCORES, covaria
 
 
 # ------------------------------------------------------------------------------------- the rule
-def _phantom_json(raw_dir) -> dict | None:
-    path = layout_cohort_dir(raw_dir) / "phantom.json"
-    return read_json(path) if path.is_file() else None
-
-
-def read_severity(raw_dir) -> pd.Series | None:
-    """The latent severity per subject that a phantom cohort's ``phantom.json`` states
-    (``truth[<id>].severity``), or None for a cohort without it (real data, older phantoms).
-
-    Examples
-    --------
-    >>> from pfdea.synth.example import example_cohort_dir
-    >>> s = read_severity(example_cohort_dir())
-    >>> s.index.tolist(), bool((s >= 0).all())
-    (['s04', 's07', 's03', 's06'], True)
-    """
-    doc = _phantom_json(raw_dir)
-    truth = (doc or {}).get("truth", {})
-    values = {sid: v["severity"] for sid, v in truth.items() if "severity" in v}
-    return pd.Series(values, name="severity", dtype=float) if values else None
-
-
-def read_symptom_rule(raw_dir) -> dict | None:
-    """The symptom rule a phantom cohort states (``phantom.json`` ``parameters.symptom_rule``), or None."""
-    doc = _phantom_json(raw_dir)
-    return ((doc or {}).get("parameters") or {}).get("symptom_rule")
-
-
 def severity_recovery(table: pd.DataFrame, rule: dict, metrics=None) -> pd.DataFrame:
     """The generator's rule against the data: each score regressed on the latent severity
     (OLS, HC3 95 % CI: the count and gamma noise grows with the mean) beside the rule's slope,
